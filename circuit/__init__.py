@@ -1,0 +1,1 @@
+"""The analog board: its netlist, part parameters and models of it."""

@@ -1,0 +1,33 @@
+"""Board models by name, for `--circuit` (the component-level model registers as `full`)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from circuit.model import BoardModel
+from circuit.netlist import BOARD, Board
+from circuit.reduced import IdealPlant, ReducedBoard
+
+
+def _ideal(board: Board, parts: str) -> BoardModel:
+    return IdealPlant()
+
+
+def _reduced(board: Board, parts: str) -> BoardModel:
+    return ReducedBoard(board, parts)
+
+
+BOARD_MODELS: dict[str, Callable[[Board, str], BoardModel]] = {
+    "reduced": _reduced,
+    "ideal": _ideal,
+}
+DESCRIPTIONS = {
+    "reduced": "two-state board model: eps, b and offsets/bias currents from the netlist",
+    "ideal": "the paper's ODE (1) with eps = 0.1, b = 1",
+}
+
+
+def make_board_model(kind: str, parts: str = "ideal", board: Board = BOARD) -> BoardModel:
+    if kind not in BOARD_MODELS:
+        raise ValueError(f"unknown circuit model {kind!r} (choose from {', '.join(BOARD_MODELS)})")
+    return BOARD_MODELS[kind](board, parts)

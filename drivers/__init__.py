@@ -1,0 +1,1 @@
+"""Device drivers behind one protocol (drivers.base.Device)."""

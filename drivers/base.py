@@ -1,0 +1,81 @@
+"""The device protocol: what the loop needs from any DAQ, real or simulated.
+
+Lifecycle (as ros2_control's hardware interface): open (configure) -> start ->
+per period [wait_period] read_y_v, write_u_v -> stop (u at its safe value) -> close.
+Per-period calls never raise for lateness: a late period is counted by the device
+(`late_periods`) and read by the loop. Faults (a broken link, a driver error) raise
+`DeviceError`; the loop then drives the safe state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+
+class DeviceError(RuntimeError):
+    """A device fault, with a one-line message that says what to do."""
+
+
+@dataclass(frozen=True)
+class DeviceInfo:
+    """Static facts the loop and the run summary need about a device."""
+
+    name: str
+    paces_loop: bool  # True: wait_period() blocks on the device's sample clock
+    virtual_time: bool  # True: a simulation whose clock only moves when the loop steps it
+    u_range_v: tuple[float, float] = (-10.0, 10.0)
+    y_range_v: tuple[float, float] = (-10.0, 10.0)
+    safe_u_v: float = 0.0
+
+
+@runtime_checkable
+class Device(Protocol):
+    info: DeviceInfo
+
+    def open(self, rate_hz: float) -> None:
+        """Configure for a loop at `rate_hz` (channels, timing, ranges)."""
+
+    def start(self) -> None:
+        """Begin sampling; u is at its safe value until the first write."""
+
+    def wait_period(self) -> bool:
+        """Block until the next sample instant (pacing devices only). True if late."""
+
+    def read_y_v(self) -> float:
+        """y at the current sample instant, in volts."""
+
+    def write_u_v(self, u_v: float) -> float:
+        """Command u; returns the value the DAC really outputs (clipped, quantized)."""
+
+    def stop(self) -> None:
+        """Write the safe value and stop sampling. Idempotent."""
+
+    def close(self) -> None:
+        """Release the hardware. Idempotent; always after stop."""
+
+    @property
+    def late_periods(self) -> int:
+        """Periods the device itself reported late (0 for devices that do not pace)."""
+
+
+class DeviceBase:
+    """Context-manager plumbing and idempotent stop/close for concrete devices."""
+
+    info: DeviceInfo
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            self.stop()
+        finally:
+            self.close()
+
+    def wait_period(self) -> bool:
+        return False
+
+    @property
+    def late_periods(self) -> int:
+        return 0

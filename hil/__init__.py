@@ -1,0 +1,1 @@
+"""Real-time HIL controller for the Ahmed & Rios (2018) Van der Pol board."""

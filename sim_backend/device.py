@@ -1,0 +1,118 @@
+"""The simulated bench: a board model behind an ADC and a DAC, as a `Device`.
+
+Behaves like a DAQ running at the loop rate: y is read through an ADC (range clip,
+quantization, seeded Gaussian noise), u goes out through a DAC (clip, quantization)
+and reaches the board `io_delay_periods` periods after it was written. Between
+samples the board model integrates with the DAC value held (zero-order hold), the
+DAC value changing exactly at the delayed instants.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+
+from circuit.catalog import make_board_model
+from circuit.model import BoardModel
+from circuit.netlist import BOARD
+from drivers.base import DeviceBase, DeviceInfo
+from sim_backend.converters import Converter
+
+_NOISE_BLOCK = 4096
+
+
+class SimDevice(DeviceBase):
+    """Lockstep by default: the board's clock moves only when the loop reads a sample."""
+
+    def __init__(
+        self, model: BoardModel, *, adc: Converter, dac: Converter, noise_std_v: float = 0.0,
+        io_delay_periods: float = 1.0, seed: int = 0, x0_v: tuple[float, float] = (0.0, 0.0),
+        name: str = "sim",
+    ) -> None:
+        self.model = model
+        self.adc, self.dac = adc, dac
+        self.noise_std_v = noise_std_v
+        self.io_delay_periods = io_delay_periods
+        self.seed = seed
+        self.x0_v = x0_v
+        self.info = DeviceInfo(name, paces_loop=False, virtual_time=True,
+                               u_range_v=(dac.min_v, dac.max_v), y_range_v=(adc.min_v, adc.max_v))
+        self.period_s = 0.0
+        self.last_written_v: float | None = None
+        self.started = False
+        self._k = 0
+        self._t = 0.0
+        self._u_held = 0.0
+        self._pending: deque[tuple[float, float]] = deque()
+        self._noise: list[float] = []
+        self._noise_i = 0
+        self._rng = np.random.default_rng(seed)
+
+    def open(self, rate_hz: float) -> None:
+        self.period_s = 1.0 / rate_hz
+
+    def start(self) -> None:
+        self.model.reset(*self.x0_v)
+        self._k, self._t, self._u_held = 0, 0.0, self.info.safe_u_v
+        self._pending.clear()
+        self._rng = np.random.default_rng(self.seed)
+        self._noise, self._noise_i = [], 0
+        self.started = True
+
+    def read_y_v(self) -> float:
+        if self._k:
+            self._advance_to(self._k * self.period_s)
+        self._k += 1
+        y = self.model.x1_v
+        if self.noise_std_v:
+            if self._noise_i == len(self._noise):
+                self._noise = (self.noise_std_v * self._rng.standard_normal(_NOISE_BLOCK)).tolist()
+                self._noise_i = 0
+            y += self._noise[self._noise_i]
+            self._noise_i += 1
+        return self.adc.convert(y)
+
+    def write_u_v(self, u_v: float) -> float:
+        u = self.dac.convert(u_v)
+        self.last_written_v = u
+        # This write belongs to the sample just read (index k - 1).
+        self._pending.append(((self._k - 1 + self.io_delay_periods) * self.period_s, u))
+        return u
+
+    def true_state(self) -> tuple[float, float]:
+        """The board's (x1, x2) at the last sample instant, for the recording."""
+        return self.model.x1_v, self.model.x2_v
+
+    def stop(self) -> None:
+        if self.started:
+            self._pending.clear()
+            self._u_held = self.info.safe_u_v
+            self.last_written_v = self.info.safe_u_v
+            self.started = False
+
+    def close(self) -> None:
+        pass
+
+    def _advance_to(self, t_end: float) -> None:
+        t, model, pending = self._t, self.model, self._pending
+        while pending and pending[0][0] <= t_end:
+            ta, ua = pending.popleft()
+            if ta > t:
+                model.advance(self._u_held, ta - t)
+                t = ta
+            self._u_held = ua
+        if t_end > t:
+            model.advance(self._u_held, t_end - t)
+        self._t = t_end
+
+
+def make_sim_device(cfg) -> SimDevice:
+    """The `sim` device from a RunConfig's [sim] section."""
+    s = cfg.sim
+    model = make_board_model(s.circuit, s.parts, BOARD.with_rails(s.rail_v))
+    return SimDevice(
+        model, adc=Converter(s.range_v, s.adc_bits), dac=Converter(s.range_v, s.dac_bits),
+        noise_std_v=s.noise_std_v, io_delay_periods=s.io_delay_periods, seed=s.seed,
+        x0_v=(s.x1_0_v, s.x2_0_v),
+    )
