@@ -1,0 +1,241 @@
+/* The control core; the math is line for line that of hil/law.py, hil/observer.py,
+ * hil/controllers.py, hil/gains.py and hil/reference.py (see vdp_core.h). */
+#include "vdp_core.h"
+
+#include <math.h>
+
+#ifdef VDP_DOUBLE
+#define R_CBRT cbrt
+#define R_SQRT sqrt
+#define R_FABS fabs
+#define R_COPYSIGN copysign
+#define R_SIN sin
+#define R_COS cos
+#define R(x) (x)
+#else
+#define R_CBRT cbrtf
+#define R_SQRT sqrtf
+#define R_FABS fabsf
+#define R_COPYSIGN copysignf
+#define R_SIN sinf
+#define R_COS cosf
+#define R(x) (x##f)
+#endif
+
+static const double TWO_PI = 6.283185307179586476925287;
+
+/* Table I (NTSMC) a1..a3 and Table II (TC) a1, a2, sets 1..4. */
+static const double NTSMC_SETS[4][3] = {
+    {20.0, 4.4, 2.5}, {28.7, 4.5, 2.0}, {7.7, 7.5, 2.0}, {1.0, 16.0, 7.0}};
+static const double TC_SETS[4][2] = {{25.0, 15.0}, {19.0, 10.0}, {13.0, 7.5}, {7.0, 5.0}};
+
+static real_t sgn(real_t x) { return (real_t)((x > R(0.0)) - (x < R(0.0))); }
+/* [x]^(2/3) = |x|^(2/3) sign(x), as cbrt(x)^2 with the sign of x (as in Python). */
+static real_t spow23(real_t x) { real_t c = R_CBRT(x); return R_COPYSIGN(c * c, x); }
+/* [x]^(1/2) */
+static real_t spow12(real_t x) { return R_COPYSIGN(R_SQRT(R_FABS(x)), x); }
+
+void vdp_observer_gains_from_xi(double xi, vdp_observer_gains *g) {
+    g->k1 = (real_t)(3.0 * pow(xi, 1.0 / 3.0));
+    g->k2 = (real_t)(1.5 * sqrt(xi));
+    g->k3 = (real_t)(1.1 * xi);
+}
+
+int vdp_controller_gains_family(int controller, double zeta, int gain_set,
+                                vdp_controller_gains *g) {
+    g->k3 = g->k4 = R(0.0);
+    switch (controller) {
+    case VDP_LINEAR:
+        g->k1 = R(1.0);
+        g->k2 = (real_t)(1.5 * sqrt(zeta));
+        return 0;
+    case VDP_ST:
+    case VDP_STSMC:
+        g->k1 = R(1.0);
+        g->k2 = (real_t)(1.5 * sqrt(zeta));
+        g->k3 = (real_t)(1.1 * zeta);
+        return 0;
+    case VDP_NTSMC:
+        if (gain_set < 1 || gain_set > 4) return -1;
+        g->k1 = (real_t)(NTSMC_SETS[gain_set - 1][0] / sqrt(zeta));
+        g->k2 = (real_t)(NTSMC_SETS[gain_set - 1][1] * pow(zeta, 2.0 / 3.0));
+        g->k3 = (real_t)(NTSMC_SETS[gain_set - 1][2] * zeta);
+        return 0;
+    case VDP_TC:
+        if (gain_set < 1 || gain_set > 4) return -1;
+        g->k1 = (real_t)(TC_SETS[gain_set - 1][0] * pow(zeta, 2.0 / 3.0));
+        g->k2 = (real_t)(TC_SETS[gain_set - 1][1] * sqrt(zeta));
+        g->k3 = (real_t)(2.3 * zeta);
+        g->k4 = (real_t)(1.1 * zeta);
+        return 0;
+    default:
+        return -1;
+    }
+}
+
+int vdp_preset_gains(int preset, int controller, vdp_observer_gains *og,
+                     vdp_controller_gains *cg) {
+    double xi, zeta = 6.0;
+    int set;
+    if (preset == 0) { xi = 12.0; set = 4; }        /* paper-exp, Table IV */
+    else if (preset == 1) { xi = 50.0; set = 3; }   /* paper-sim, Table III */
+    else return -1;
+    if (controller == VDP_TC) set = 4;               /* TC uses set 4 in both */
+    vdp_observer_gains_from_xi(xi, og);
+    return vdp_controller_gains_family(controller, zeta, set, cg);
+}
+
+static void sine_eval(const vdp_sine *s, double t_s, real_t out[3]) {
+    /* Phase reduced in double, then evaluated in real_t: sin(w t) keeps full accuracy
+     * at any t. */
+    double th = fmod((double)s->omega_rad_s * t_s + (double)s->phase_rad, TWO_PI);
+    real_t a = (real_t)s->amplitude_v, w = (real_t)s->omega_rad_s;
+    real_t sn = R_SIN((real_t)th), cs = R_COS((real_t)th);
+    out[0] = a * sn + (real_t)s->offset_v;
+    out[1] = a * w * cs;
+    out[2] = -a * w * w * sn;
+}
+
+void vdp_signal_eval(const vdp_signal *sig, double t_s, real_t out[3]) {
+    out[0] = out[1] = out[2] = R(0.0);
+    switch (sig->kind) {
+    case VDP_SIG_SINE:
+        sine_eval(&sig->sines[0], t_s, out);
+        return;
+    case VDP_SIG_SINES: {
+        real_t c[3];
+        out[0] = (real_t)sig->offset_v;
+        for (int i = 0; i < sig->n_sines && i < VDP_MAX_SINES; i++) {
+            sine_eval(&sig->sines[i], t_s, c);
+            out[0] += c[0]; out[1] += c[1]; out[2] += c[2];
+        }
+        return;
+    }
+    case VDP_SIG_STEP: {
+        double x = (t_s - (double)sig->t0_s) / (double)sig->rise_s;
+        if (x <= 0.0) { out[0] = (real_t)sig->initial_v; return; }
+        if (x >= 1.0) { out[0] = (real_t)sig->final_v; return; }
+        real_t xr = (real_t)x, x2 = xr * xr, r = (real_t)sig->rise_s;
+        real_t dv = (real_t)sig->final_v - (real_t)sig->initial_v;
+        real_t p = x2 * xr * (R(10.0) - R(15.0) * xr + R(6.0) * x2);
+        real_t dp = R(30.0) * x2 * (R(1.0) - xr) * (R(1.0) - xr);
+        real_t ddp = R(60.0) * xr * (R(1.0) - xr) * (R(1.0) - R(2.0) * xr);
+        out[0] = (real_t)sig->initial_v + dv * p;
+        out[1] = dv * dp / r;
+        out[2] = dv * ddp / (r * r);
+        return;
+    }
+    default:
+        return;
+    }
+}
+
+static int finite_f(float x) { return x == x && x - x == 0.0f; }
+
+int vdp_signal_valid(const vdp_signal *sig) {
+    int n = sig->kind == VDP_SIG_SINE ? 1 : sig->kind == VDP_SIG_SINES ? sig->n_sines : 0;
+    if (sig->kind > VDP_SIG_STEP || n > VDP_MAX_SINES) return 0;
+    for (int i = 0; i < n; i++) {
+        const vdp_sine *s = &sig->sines[i];
+        if (!finite_f(s->amplitude_v) || !finite_f(s->omega_rad_s) || !finite_f(s->offset_v)
+            || !finite_f(s->phase_rad)) return 0;
+    }
+    if (!finite_f(sig->offset_v)) return 0;
+    if (sig->kind == VDP_SIG_STEP && (!(sig->rise_s > 0.0f) || !finite_f(sig->rise_s)
+        || !finite_f(sig->t0_s) || !finite_f(sig->initial_v) || !finite_f(sig->final_v)))
+        return 0;
+    return 1;
+}
+
+int vdp_law_init(vdp_law *law, int controller, int discretization,
+                 const vdp_observer_gains *og, const vdp_controller_gains *cg,
+                 real_t eps, real_t period_s, real_t u_min_v, real_t u_max_v) {
+    if (controller < 0 || controller >= VDP_N_CONTROLLERS) return -1;
+    if (discretization != VDP_EULER && discretization != VDP_TAYLOR) return -1;
+    if (!(period_s > R(0.0)) || !(u_max_v > u_min_v)) return -1;
+    law->og = *og;
+    law->cg = *cg;
+    law->controller = (uint8_t)controller;
+    law->discretization = (uint8_t)discretization;
+    law->eps = eps;
+    law->h_s = period_s;
+    law->u_min_v = u_min_v;
+    law->u_max_v = u_max_v;
+    vdp_law_reset(law);
+    return 0;
+}
+
+void vdp_law_reset(vdp_law *law) {
+    law->x1 = law->x2 = law->x3 = law->v = law->s = R(0.0);
+    law->u_cmd = law->e1 = law->yd = law->yd1 = R(0.0);
+}
+
+/* The controller's term of u (without v) and its sliding variable; hil/controllers.py. */
+static real_t controller_terms(const vdp_law *law, real_t e1, real_t e2b, real_t c13,
+                               real_t *s_out) {
+    const vdp_controller_gains *g = &law->cg;
+    real_t s;
+    switch (law->controller) {
+    case VDP_LINEAR:
+        *s_out = e2b + g->k1 * e1;
+        return c13 - g->k1 * e1 - g->k2 * e2b;
+    case VDP_ST:
+        s = e2b + g->k1 * e1;
+        *s_out = s;
+        return -g->k1 * e2b - g->k2 * spow12(s);
+    case VDP_STSMC:
+        s = e2b + g->k1 * spow23(e1);
+        *s_out = s;
+        return -g->k2 * spow12(s);
+    case VDP_NTSMC: {
+        real_t a = R_FABS(e2b);
+        s = e1 + g->k1 * R_COPYSIGN(a * R_SQRT(a), e2b);
+        *s_out = s;
+        return -g->k2 * R_CBRT(s);
+    }
+    default: /* VDP_TC: no sliding variable, e1 recorded in its place */
+        *s_out = e1;
+        return -g->k1 * R_CBRT(e1) - g->k2 * spow12(e2b);
+    }
+}
+
+static real_t controller_vdot(const vdp_law *law, real_t s, real_t e1, real_t e2b) {
+    const vdp_controller_gains *g = &law->cg;
+    switch (law->controller) {
+    case VDP_LINEAR: return R(0.0);
+    case VDP_TC: return -g->k3 * sgn(e1) - g->k4 * sgn(e2b);
+    default: return -g->k3 * sgn(s);
+    }
+}
+
+real_t vdp_law_step(vdp_law *law, const real_t r[3], real_t y) {
+    const real_t yd = r[0], yd1 = r[1], yd2 = r[2];
+    const real_t h = law->h_s, eps = law->eps;
+    const real_t x2 = law->x2, x3 = law->x3;
+    const real_t eh1 = y - law->x1;
+    const real_t c13 = law->og.k2 * R_CBRT(eh1);
+    const real_t base = yd2 + y - eps * x2 * (R(1.0) - y * y) - x3 - c13;
+    const real_t e1 = y - yd, e2b = x2 - yd1;
+    real_t s;
+    const real_t u0 = controller_terms(law, e1, e2b, c13, &s);
+    const real_t v = law->v;
+    law->s = s;
+    law->v = v + h * controller_vdot(law, s, e1, e2b);
+    real_t u = base + (u0 + v);
+    law->u_cmd = u;
+    law->e1 = e1;
+    law->yd = yd;
+    law->yd1 = yd1;
+    if (u > law->u_max_v) u = law->u_max_v;
+    else if (u < law->u_min_v) u = law->u_min_v;
+    /* Observer update, fed the clipped u (hil/observer.py). */
+    {
+        const real_t x2dot = -y + eps * x2 * (R(1.0) - y * y) + u + x3;
+        real_t dx1 = h * (x2 + law->og.k1 * spow23(eh1));
+        if (law->discretization == VDP_TAYLOR) dx1 += R(0.5) * h * h * x2dot;
+        law->x1 += dx1;
+        law->x2 = x2 + h * (x2dot + c13);
+        law->x3 = x3 + h * law->og.k3 * sgn(eh1);
+    }
+    return u;
+}
