@@ -46,6 +46,8 @@ class OpAmp:
     inn: str
     out: str
     part: str = "LM741"
+    vcc: str = "vcc"  # supply pins: the output clamps a headroom below each rail
+    vee: str = "vee"
 
 
 @dataclass(frozen=True)
@@ -60,6 +62,8 @@ class Multiplier:
     z: str
     w: str
     part: str = "AD633"
+    vcc: str = "vcc"
+    vee: str = "vee"
 
 
 @dataclass(frozen=True)
@@ -87,7 +91,8 @@ class Board:
     multipliers: tuple[Multiplier, ...]
     supplies: tuple[Supply, ...]
     dac: DacInput
-    output_node: str = "a2"
+    output_node: str = "a2"  # x1 = y = V(a2)
+    x2_node: str = "a1"  # x2 = -V(a1)
 
     def element(self, name: str):
         for group in (self.resistors, self.capacitors, self.opamps, self.multipliers,

@@ -29,6 +29,11 @@ class OpAmpParams:
         """Current into the inverting pin: bias + half the offset current (stated sign)."""
         return self.bias_current_a + 0.5 * self.offset_current_a
 
+    @property
+    def noninverting_input_current_a(self) -> float:
+        """Current into the non-inverting pin: bias - half the offset current."""
+        return self.bias_current_a - 0.5 * self.offset_current_a
+
 
 @dataclass(frozen=True)
 class MultiplierParams:
@@ -54,13 +59,22 @@ _TYP_M = MultiplierParams()
 PART_SETS: dict[str, PartSet] = {
     "ideal": PartSet(
         "ideal",
-        replace(_TYP_OA, open_loop_gain=1e12, gbw_hz=1e15, slew_v_per_s=1e15, v_out_max_v=1e3,
+        # Gain and bandwidth large but finite: 1e9 keeps the component model's MNA
+        # matrix well conditioned (error ~ 1/A0 = 1e-9 V/V, far below ADC resolution).
+        replace(_TYP_OA, open_loop_gain=1e9, gbw_hz=1e9, slew_v_per_s=1e12, v_out_max_v=1e3,
                 bias_current_a=0.0, offset_current_a=0.0, offset_voltage_v=0.0,
                 input_resistance_ohm=1e15),
-        replace(_TYP_M, scale_error=0.0, output_offset_v=0.0, bandwidth_hz=1e15,
-                slew_v_per_s=1e15, v_out_max_v=1e3),
+        replace(_TYP_M, scale_error=0.0, output_offset_v=0.0, bandwidth_hz=1e9,
+                slew_v_per_s=1e12, v_out_max_v=1e3),
     ),
     "typical": PartSet("typical", _TYP_OA, _TYP_M),
+    # Typical dynamics (gain, bandwidth, slew, clamps, scale error) without the DC
+    # errors (bias and offset currents, offset voltages): isolates the dynamic effects.
+    "typical-nobias": PartSet(
+        "typical-nobias",
+        replace(_TYP_OA, bias_current_a=0.0, offset_current_a=0.0, offset_voltage_v=0.0),
+        replace(_TYP_M, output_offset_v=0.0),
+    ),
     "worst": PartSet(
         "worst",
         replace(_TYP_OA, open_loop_gain=20e3, gbw_hz=0.44e6, v_out_max_v=13.0,

@@ -18,99 +18,98 @@ from circuit.parts import PartSet, part_set
 _MAX_STEP_S = 1e-3  # RK4 substep cap for long intervals (the board's fastest mode is ~1 rad/s)
 
 
-class _Rk4Plant:
-    """Shared RK4 stepping of a 2-state plant given `_f(x1, x2, u) -> (x1', x2')`."""
+class TwoStatePlant:
+    """x1' = g x2 + d,  x2' = a + b x1 + (c - e x1^2) x2 + k u, stepped by RK4.
+
+    Both models below are this form; only their coefficients differ. The step is
+    written out in scalars because it runs once or twice per period.
+    """
 
     name = ""
 
-    def __init__(self) -> None:
-        self._x1 = 0.0
-        self._x2 = 0.0
+    def __init__(self, *, g: float, d: float, a: float, b: float, c: float, e: float,
+                 k: float) -> None:
+        self.coef = (g, d, a, b, c, e, k)
+        self.x1_v = 0.0  # plain attributes: read every period
+        self.x2_v = 0.0
 
     def reset(self, x1_v: float = 0.0, x2_v: float = 0.0) -> None:
-        self._x1, self._x2 = float(x1_v), float(x2_v)
+        self.x1_v, self.x2_v = float(x1_v), float(x2_v)
 
-    @property
-    def x1_v(self) -> float:
-        return self._x1
-
-    @property
-    def x2_v(self) -> float:
-        return self._x2
+    def derivative(self, x1: float, x2: float, u: float) -> tuple[float, float]:
+        g, d, a, b, c, e, k = self.coef
+        return g * x2 + d, a + b * x1 + (c - e * x1 * x1) * x2 + k * u
 
     def advance(self, u_v: float, dt_s: float) -> None:
         if dt_s <= 0.0:
             return
         n = max(1, math.ceil(dt_s / _MAX_STEP_S))
         h = dt_s / n
-        f = self._f
-        x1, x2 = self._x1, self._x2
+        hh = 0.5 * h
+        g, d, a, b, c, e, k = self.coef
+        f0 = a + k * u_v
+        x1, x2 = self.x1_v, self.x2_v
         for _ in range(n):
-            a1, a2 = f(x1, x2, u_v)
-            b1, b2 = f(x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, u_v)
-            c1, c2 = f(x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, u_v)
-            d1, d2 = f(x1 + h * c1, x2 + h * c2, u_v)
-            x1 += h / 6.0 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
-            x2 += h / 6.0 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
-        self._x1, self._x2 = x1, x2
+            p1 = g * x2 + d
+            q1 = f0 + b * x1 + (c - e * x1 * x1) * x2
+            y1, y2 = x1 + hh * p1, x2 + hh * q1
+            p2 = g * y2 + d
+            q2 = f0 + b * y1 + (c - e * y1 * y1) * y2
+            y1, y2 = x1 + hh * p2, x2 + hh * q2
+            p3 = g * y2 + d
+            q3 = f0 + b * y1 + (c - e * y1 * y1) * y2
+            y1, y2 = x1 + h * p3, x2 + h * q3
+            p4 = g * y2 + d
+            q4 = f0 + b * y1 + (c - e * y1 * y1) * y2
+            x1 += h / 6.0 * (p1 + 2.0 * p2 + 2.0 * p3 + p4)
+            x2 += h / 6.0 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
+        self.x1_v, self.x2_v = x1, x2
 
-    def _f(self, x1: float, x2: float, u: float) -> tuple[float, float]:
-        raise NotImplementedError
 
-
-class IdealPlant(_Rk4Plant):
+class IdealPlant(TwoStatePlant):
     """The paper's model (1): x2' = -x1 + eps (1 - b x1^2) x2 + u (eps = 0.1, b = 1)."""
 
     name = "ideal"
 
     def __init__(self, eps: float = 0.1, b: float = 1.0) -> None:
-        super().__init__()
-        self.eps, self.b = eps, b
-
-    def _f(self, x1: float, x2: float, u: float) -> tuple[float, float]:
-        return x2, -x1 + self.eps * (1.0 - self.b * x1 * x1) * x2 + u
+        super().__init__(g=1.0, d=0.0, a=0.0, b=-1.0, c=eps, e=eps * b, k=1.0)
 
 
-class ReducedBoard(_Rk4Plant):
+class ReducedBoard(TwoStatePlant):
     """The board with ideal-gain op-amps plus their offsets and bias currents.
 
-    States are the integrator outputs a2 = x1 and a1 = -x2; with `parts` = ideal it
+    States are the integrator outputs x1 = a2 and x2 = -a1; with `parts` = ideal it
     reduces exactly to x2' = -x1 + eps (1 - b x1^2) x2 + u with eps, b from R7..R10.
     """
 
     name = "reduced"
 
     def __init__(self, board: Board = BOARD, parts: PartSet | str = "ideal") -> None:
-        super().__init__()
         p = part_set(parts) if isinstance(parts, str) else parts
         self.board, self.parts = board, p
         r = board.r
         c1, c2 = board.c("C1"), board.c("C2")
         oa, m = p.opamp, p.multiplier
         vos, ib = oa.offset_voltage_v, oa.inverting_input_current_a
-        # A1: a1' = -(1/C1) [sum (V_i - Vn1)/R_i - Ib], Vn1 = Vos (infinite gain).
-        self._g1 = 1.0 / (r("R1") * c1)
-        self._g2 = 1.0 / (r("R2") * c1)
-        self._g3 = 1.0 / (r("R3") * c1)
-        self._d1 = (vos * (1 / r("R1") + 1 / r("R2") + 1 / r("R3")) + ib) / c1
+        # A1: a1' = -(1/C1) [sum (V_i - Vn1)/R_i - Ib], with Vn1 = Vos (infinite gain).
+        g1, g2, g3 = (1.0 / (r(n) * c1) for n in ("R1", "R2", "R3"))
+        d1 = (vos * (1 / r("R1") + 1 / r("R2") + 1 / r("R3")) + ib) / c1
         # A2: a2' = -(1/C2) [(a1 - Vos)/R4 - Ib].
-        self._g4 = 1.0 / (r("R4") * c2)
-        self._d2 = (vos / r("R4") + ib) / c2
-        # A3 inverter: a3 = Vos - R6 [(a2 - Vos)/R5 - Ib].
-        self._p3 = -r("R6") / r("R5")
-        self._q3 = vos * (1.0 + r("R6") / r("R5")) + r("R6") * ib
-        # M1: W1 = (1 + R8/R7) ((1 + err) x1^2/10 + offset); M2: W2 = (1+err)(Vc - W1)(-a1)/10 + off.
-        g = squarer_gain(board)
-        self._m1 = g * (1.0 + m.scale_error) / 10.0
-        self._o1 = g * m.output_offset_v
-        self._n2 = (1.0 + m.scale_error) / 10.0
-        self._o2 = m.output_offset_v
-        self._vc = reference_voltage_v(board)
-
-    def _f(self, x1: float, x2: float, u: float) -> tuple[float, float]:
-        a1 = -x2
-        a3 = self._p3 * x1 + self._q3
-        w1 = self._m1 * x1 * x1 + self._o1
-        w2 = self._n2 * (self._vc - w1) * x2 + self._o2
-        da1 = -(self._g1 * a3 + self._g2 * w2 + self._g3 * u) + self._d1
-        return -self._g4 * a1 + self._d2, -da1
+        g4 = 1.0 / (r("R4") * c2)
+        d2 = (vos / r("R4") + ib) / c2
+        # A3 inverter: a3 = Vos - R6 [(a2 - Vos)/R5 - Ib] = p3 x1 + q3.
+        p3 = -r("R6") / r("R5")
+        q3 = vos * (1.0 + r("R6") / r("R5")) + r("R6") * ib
+        # M1: W1 = (1 + R8/R7) ((1 + err) x1^2 / 10 + off) = m1 x1^2 + o1.
+        gain = squarer_gain(board)
+        m1 = gain * (1.0 + m.scale_error) / 10.0
+        o1 = gain * m.output_offset_v
+        # M2: W2 = (1 + err) (Vc - W1) (0 - a1) / 10 + off = n2 (Vc - W1) x2 + o2.
+        n2 = (1.0 + m.scale_error) / 10.0
+        o2 = m.output_offset_v
+        vc = reference_voltage_v(board)
+        # x2' = -a1' = g1 a3 + g2 W2 + g3 u - d1.
+        super().__init__(
+            g=g4, d=d2, a=g1 * q3 + g2 * o2 - d1, b=g1 * p3, c=g2 * n2 * (vc - o1),
+            e=g2 * n2 * m1, k=g3,
+        )

@@ -13,12 +13,12 @@ import math
 from hil.gains import ControllerGains
 
 
-def _sign(x: float) -> float:
-    return (x > 0.0) - (x < 0.0)
-
-
 class Controller:
-    """Integral state v, sliding variable s; subclasses give `terms` and `vdot`."""
+    """Integral state v, sliding variable s; subclasses give `terms`.
+
+    `terms` returns (u term without v, s, v') in one call: this runs every period, and
+    each Python call costs about as much as the arithmetic of a law.
+    """
 
     __slots__ = ("h_s", "k1", "k2", "k3", "k4", "s", "v")
     name = ""
@@ -29,19 +29,16 @@ class Controller:
         self.v = 0.0
         self.s = 0.0
 
-    def terms(self, e1: float, e2b: float, c13: float) -> tuple[float, float]:
-        """(u term without v, sliding variable s)."""
+    def terms(self, e1: float, e2b: float, c13: float) -> tuple[float, float, float]:
+        """(u term without v, sliding variable s, v')."""
         raise NotImplementedError
-
-    def vdot(self, s: float, e1: float, e2b: float) -> float:
-        return 0.0
 
     def step(self, e1: float, e2b: float, c13: float) -> float:
         """The controller's term of u at this sample; advances v by one period."""
-        u0, s = self.terms(e1, e2b, c13)
+        u0, s, vdot = self.terms(e1, e2b, c13)
         self.s = s
         v = self.v
-        self.v = v + self.h_s * self.vdot(s, e1, e2b)
+        self.v = v + self.h_s * vdot
         return u0 + v
 
     def match_output(self, u_term: float, e1: float, e2b: float, c13: float) -> None:
@@ -55,8 +52,8 @@ class Linear(Controller):
     __slots__ = ()
     name = "linear"
 
-    def terms(self, e1: float, e2b: float, c13: float) -> tuple[float, float]:
-        return c13 - self.k1 * e1 - self.k2 * e2b, e2b + self.k1 * e1
+    def terms(self, e1: float, e2b: float, c13: float) -> tuple[float, float, float]:
+        return c13 - self.k1 * e1 - self.k2 * e2b, e2b + self.k1 * e1, 0.0
 
 
 class SuperTwisting(Controller):
@@ -65,35 +62,34 @@ class SuperTwisting(Controller):
     __slots__ = ()
     name = "st"
 
-    def terms(self, e1: float, e2b: float, c13: float) -> tuple[float, float]:
+    def terms(self, e1: float, e2b: float, c13: float) -> tuple[float, float, float]:
         s = e2b + self.k1 * e1
-        return -self.k1 * e2b - self.k2 * math.copysign(math.sqrt(abs(s)), s), s
-
-    def vdot(self, s: float, e1: float, e2b: float) -> float:
-        return -self.k3 * _sign(s)
+        u0 = -self.k1 * e2b - self.k2 * math.copysign(math.sqrt(abs(s)), s)
+        return u0, s, -self.k3 * ((s > 0.0) - (s < 0.0))
 
 
-class Stsmc(SuperTwisting):
+class Stsmc(Controller):
     """(19): s = e2_bar + k1 [e1]^(2/3); same v law as (13)."""
 
     __slots__ = ()
     name = "stsmc"
 
-    def terms(self, e1: float, e2b: float, c13: float) -> tuple[float, float]:
+    def terms(self, e1: float, e2b: float, c13: float) -> tuple[float, float, float]:
         s = e2b + self.k1 * math.copysign(math.cbrt(e1) ** 2, e1)
-        return -self.k2 * math.copysign(math.sqrt(abs(s)), s), s
+        u0 = -self.k2 * math.copysign(math.sqrt(abs(s)), s)
+        return u0, s, -self.k3 * ((s > 0.0) - (s < 0.0))
 
 
-class Ntsmc(SuperTwisting):
+class Ntsmc(Controller):
     """(23) with the corrected exponent: s = e1 + k1 [e2_bar]^(3/2), term -k2 [s]^(1/3)."""
 
     __slots__ = ()
     name = "ntsmc"
 
-    def terms(self, e1: float, e2b: float, c13: float) -> tuple[float, float]:
+    def terms(self, e1: float, e2b: float, c13: float) -> tuple[float, float, float]:
         a = abs(e2b)
         s = e1 + self.k1 * math.copysign(a * math.sqrt(a), e2b)
-        return -self.k2 * math.cbrt(s), s
+        return -self.k2 * math.cbrt(s), s, -self.k3 * ((s > 0.0) - (s < 0.0))
 
 
 class ContinuousTwisting(Controller):
@@ -105,11 +101,10 @@ class ContinuousTwisting(Controller):
     __slots__ = ()
     name = "tc"
 
-    def terms(self, e1: float, e2b: float, c13: float) -> tuple[float, float]:
-        return -self.k1 * math.cbrt(e1) - self.k2 * math.copysign(math.sqrt(abs(e2b)), e2b), e1
-
-    def vdot(self, s: float, e1: float, e2b: float) -> float:
-        return -self.k3 * _sign(e1) - self.k4 * _sign(e2b)
+    def terms(self, e1: float, e2b: float, c13: float) -> tuple[float, float, float]:
+        u0 = -self.k1 * math.cbrt(e1) - self.k2 * math.copysign(math.sqrt(abs(e2b)), e2b)
+        vdot = -self.k3 * ((e1 > 0.0) - (e1 < 0.0)) - self.k4 * ((e2b > 0.0) - (e2b < 0.0))
+        return u0, e1, vdot
 
 
 CONTROLLER_CLASSES: dict[str, type[Controller]] = {

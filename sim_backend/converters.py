@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 
-@dataclass(frozen=True)
 class Converter:
     """A bipolar converter over +-range_v with `bits` of resolution.
 
@@ -15,22 +13,22 @@ class Converter:
     top code, as on real bipolar DAQs.
     """
 
-    range_v: float = 10.0
-    bits: int = 16
+    __slots__ = ("_inv_lsb", "_top", "bits", "lsb_v", "range_v")
 
-    @property
-    def lsb_v(self) -> float:
-        return 2.0 * self.range_v / (1 << self.bits)
+    def __init__(self, range_v: float = 10.0, bits: int = 16) -> None:
+        self.range_v, self.bits = float(range_v), int(bits)
+        self.lsb_v = 2.0 * self.range_v / (1 << self.bits)
+        self._inv_lsb = 1.0 / self.lsb_v
+        self._top = (1 << self.bits) - 1
 
     def convert(self, v: float) -> float:
-        """The voltage a converter really produces (or reports) for `v`."""
-        lsb = self.lsb_v
-        top = (1 << self.bits) - 1
-        if math.isnan(v):
-            raise ValueError("converter input is NaN")
-        code = math.floor((v + self.range_v) / lsb + 0.5)
-        code = 0 if code < 0 else top if code > top else code
-        return code * lsb - self.range_v
+        """The voltage the converter really produces (or reports) for `v`."""
+        code = math.floor((v + self.range_v) * self._inv_lsb + 0.5)  # NaN raises here
+        if code < 0:
+            code = 0
+        elif code > self._top:
+            code = self._top
+        return code * self.lsb_v - self.range_v
 
     @property
     def min_v(self) -> float:
@@ -38,4 +36,7 @@ class Converter:
 
     @property
     def max_v(self) -> float:
-        return ((1 << self.bits) - 1) * self.lsb_v - self.range_v
+        return self._top * self.lsb_v - self.range_v
+
+    def __repr__(self) -> str:
+        return f"Converter(range_v={self.range_v}, bits={self.bits})"

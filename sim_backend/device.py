@@ -2,9 +2,10 @@
 
 Behaves like a DAQ running at the loop rate: y is read through an ADC (range clip,
 quantization, seeded Gaussian noise), u goes out through a DAC (clip, quantization)
-and reaches the board `io_delay_periods` periods after it was written. Between
-samples the board model integrates with the DAC value held (zero-order hold), the
-DAC value changing exactly at the delayed instants.
+and reaches the board `io_delay_periods` periods after it was written (1 = the
+next sample instant, as when AO is clocked by the AI sample clock). Between samples
+the board model integrates with the DAC value held (zero-order hold), the value
+changing exactly at the delayed instant.
 """
 
 from __future__ import annotations
@@ -42,27 +43,39 @@ class SimDevice(DeviceBase):
         self.last_written_v: float | None = None
         self.started = False
         self._k = 0
-        self._t = 0.0
-        self._u_held = 0.0
-        self._pending: deque[tuple[float, float]] = deque()
+        self._m = int(io_delay_periods)  # whole periods of delay
+        self._frac = io_delay_periods - self._m  # and the fraction of one
+        self._hist: deque[float] = deque()
         self._noise: list[float] = []
         self._noise_i = 0
         self._rng = np.random.default_rng(seed)
+        # Bound methods, looked up once: these run every period.
+        self._advance, self._adc, self._dac = model.advance, adc.convert, dac.convert
 
     def open(self, rate_hz: float) -> None:
         self.period_s = 1.0 / rate_hz
 
     def start(self) -> None:
         self.model.reset(*self.x0_v)
-        self._k, self._t, self._u_held = 0, 0.0, self.info.safe_u_v
-        self._pending.clear()
+        self._k = 0
+        self._reset_dac()
         self._rng = np.random.default_rng(self.seed)
         self._noise, self._noise_i = [], 0
         self.started = True
 
+    def _reset_dac(self) -> None:
+        """The DAC history holds the safe value: hist[-1] is the last write."""
+        self._hist = deque([self.info.safe_u_v] * (self._m + 2), maxlen=self._m + 2)
+
     def read_y_v(self) -> float:
         if self._k:
-            self._advance_to(self._k * self.period_s)
+            # Over the last period the board saw u written m (+ frac) periods earlier.
+            hist, m, h = self._hist, self._m, self.period_s
+            if self._frac:
+                self._advance(hist[-2 - m], self._frac * h)
+                self._advance(hist[-1 - m], (1.0 - self._frac) * h)
+            else:
+                self._advance(hist[-1 - m], h)
         self._k += 1
         y = self.model.x1_v
         if self.noise_std_v:
@@ -71,13 +84,12 @@ class SimDevice(DeviceBase):
                 self._noise_i = 0
             y += self._noise[self._noise_i]
             self._noise_i += 1
-        return self.adc.convert(y)
+        return self._adc(y)
 
     def write_u_v(self, u_v: float) -> float:
-        u = self.dac.convert(u_v)
+        u = self._dac(u_v)
         self.last_written_v = u
-        # This write belongs to the sample just read (index k - 1).
-        self._pending.append(((self._k - 1 + self.io_delay_periods) * self.period_s, u))
+        self._hist.append(u)
         return u
 
     def true_state(self) -> tuple[float, float]:
@@ -86,25 +98,12 @@ class SimDevice(DeviceBase):
 
     def stop(self) -> None:
         if self.started:
-            self._pending.clear()
-            self._u_held = self.info.safe_u_v
+            self._reset_dac()
             self.last_written_v = self.info.safe_u_v
             self.started = False
 
     def close(self) -> None:
         pass
-
-    def _advance_to(self, t_end: float) -> None:
-        t, model, pending = self._t, self.model, self._pending
-        while pending and pending[0][0] <= t_end:
-            ta, ua = pending.popleft()
-            if ta > t:
-                model.advance(self._u_held, ta - t)
-                t = ta
-            self._u_held = ua
-        if t_end > t:
-            model.advance(self._u_held, t_end - t)
-        self._t = t_end
 
 
 def make_sim_device(cfg) -> SimDevice:

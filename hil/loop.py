@@ -1,0 +1,139 @@
+"""The fixed-period loop: wait -> read y -> observer + controller -> write u -> record.
+
+The same loop runs every device; only the pacer differs (virtual time, wall clock,
+or the device's sample clock). Nothing slow happens per period: a row goes into a
+preallocated block, and blocks, commands and progress are handled at block
+boundaries. Whatever ends the loop (completion, a stop request, a device fault, any
+exception), the device is stopped, which writes u's safe value (0 V), before the
+loop returns, and the rows computed so far reach the sinks.
+"""
+
+from __future__ import annotations
+
+import gc
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.base import Device
+from hil.law import ControlLaw
+from hil.reference import Signal, Zero
+from hil.samples import N_COLS, BlockSink
+
+NAN = math.nan
+
+
+class StopFlag:
+    """Set from a signal handler or a command; polled once per period."""
+
+    __slots__ = ("reason",)
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+
+    def request(self, reason: str) -> None:
+        if self.reason is None:
+            self.reason = reason
+
+
+@dataclass
+class LoopOutcome:
+    n_samples: int
+    stop_reason: str  # "completed", "stopped (...)", "fault: ...", "overrun limit ..."
+    fault: str | None
+    overruns: int
+    wall_s: float
+    last_u_v: float | None
+
+
+def run_loop(
+    device: Device,
+    law: ControlLaw,
+    n_samples: int,
+    period_s: float,
+    sinks: Sequence[BlockSink],
+    pacer,
+    *,
+    disturbance: Signal | None = None,
+    block_rows: int = 40,
+    stop: StopFlag | None = None,
+    on_block: Callable[[int], None] | None = None,
+    max_overruns: int | None = None,
+) -> LoopOutcome:
+    """Run up to n_samples periods; the device must be open. Returns how it ended."""
+    stop = stop or StopFlag()
+    h = period_s
+    truth = getattr(device, "true_state", None)
+    dist = None if disturbance is None or isinstance(disturbance, Zero) else disturbance
+    read, write, wait = device.read_y_v, device.write_u_v, pacer.wait
+    perf = time.perf_counter
+    width = block_rows * N_COLS
+    buf = [0.0] * width
+    j = 0
+    first = 0
+    k = 0
+    fault: str | None = None
+    reason = "completed"
+    last_u: float | None = None
+
+    def flush() -> None:
+        nonlocal j, first, buf
+        if j:
+            block = np.array(buf[:j], dtype=np.float64).reshape(-1, N_COLS)
+            for sink in sinks:
+                sink.push(block, first)
+            first += j // N_COLS
+            j = 0
+
+    gc_was_enabled = gc.isenabled()
+    gc.disable()  # no collector pauses inside the loop (paced mode also freezes the heap)
+    t_start = perf()
+    try:
+        device.start()
+        pacer.start()
+        obs, ctl = law.observer, law.controller
+        step = law.step
+        while k < n_samples:
+            late = wait(k)
+            t = k * h
+            c0 = perf()
+            y = read()
+            x1h, x2h, x3h, v = obs.x1, obs.x2, obs.x3, ctl.v
+            u = step(t, y)
+            w = dist(t)[0] if dist is not None else 0.0
+            last_u = write(u + w)
+            c1 = perf()
+            x1t, x2t = truth() if truth is not None else (NAN, NAN)
+            buf[j:j + N_COLS] = (
+                t, law.yd, law.yd1, y, law.u_cmd, last_u, w, x1h, x2h, x3h, v, ctl.s,
+                x1t, x2t, (c1 - c0) * 1e6, late * 1e6,
+            )
+            j += N_COLS
+            k += 1
+            if stop.reason is not None:
+                reason = f"stopped ({stop.reason})"
+                break
+            if j == width:
+                flush()
+                if on_block is not None:
+                    on_block(k)
+                    obs, ctl = law.observer, law.controller
+                if max_overruns is not None and pacer.overruns > max_overruns:
+                    reason = f"overrun limit: {pacer.overruns} late periods > {max_overruns}"
+                    break
+    except KeyboardInterrupt:
+        reason = "stopped (interrupted)"
+    except Exception as exc:  # any fault: safe state first, then report
+        fault = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        reason = f"fault: {fault}"
+    finally:
+        try:
+            device.stop()
+        finally:
+            flush()
+            if gc_was_enabled:
+                gc.enable()
+    return LoopOutcome(k, reason, fault, pacer.overruns, perf() - t_start, last_u)
