@@ -33,14 +33,14 @@ LAYOUTS: dict[int, tuple[str, str, str]] = {
     DAQ_U: ("DAQ_U", "If", ""),
     ACK: ("ACK", "BBH", ""),
     TELEMETRY: ("TELEMETRY", "IBBH", "fffffffff"),
-    STATUS: ("STATUS", "BBBBIIIIHHfHBx", ""),
+    STATUS: ("STATUS", "BBBBIIIIHHfHBxI", ""),
     DAQ_SAMPLE: ("DAQ_SAMPLE", "IffH", ""),
 }
 TELEMETRY_SIGNALS = ("y_d", "y", "u_cmd", "u_dac", "x1_hat", "x2_hat", "x3_hat", "v", "s")
 TELEMETRY_MAX_SAMPLES = 8
 STATUS_FIELDS = ("state", "stop_reason", "controller", "mode", "samples", "overruns",
                  "rx_bad", "tx_dropped", "silence_ms", "dac_code", "rate_hz", "version",
-                 "decimation")
+                 "decimation", "link_baud")
 ACK_CODES = {0: "ok", 1: "bad length", 2: "bad value", 3: "busy", 4: "unknown type",
              5: "not running"}
 STOP_REASONS = {0: "none", 1: "host stop", 2: "host silence", 3: "done", 4: "fault"}

@@ -12,7 +12,7 @@ QEMU ?= qemu-system-arm
 
 WARN := -Wall -Wextra -Werror -Wshadow -Wdouble-promotion
 CSTD := -std=c99 -pedantic
-INC := -Icore -Iprotocol -Iapp -Ihal
+INC := -Icore -Iprotocol -Iapp -Ihal -Iselftest
 CORE := core/vdp_core.c
 PROTO := protocol/vdp_protocol.c protocol/vdp_messages.c
 APP := app/fw_app.c
@@ -32,20 +32,20 @@ $(B)/host/libvdpcore_f.so: $(CORE) core/core_shim.c core/vdp_core.h | $(B)/host
 	$(CC) $(HOST_CFLAGS) -shared -o $@ $(CORE) core/core_shim.c -lm
 $(B)/host/libvdpcore_d.so: $(CORE) core/core_shim.c core/vdp_core.h | $(B)/host
 	$(CC) $(HOST_CFLAGS) -DVDP_DOUBLE -shared -o $@ $(CORE) core/core_shim.c -lm
-$(B)/host/selftest: selftest/selftest.c selftest/selftest_main_host.c $(CORE) $(PROTO) \
+$(B)/host/selftest: selftest/selftest.c selftest/selftest_main_host.c selftest/selftest.h $(CORE) $(PROTO) \
                     protocol/golden_vectors.inc core/golden_law.inc | $(B)/host
 	$(CC) $(HOST_CFLAGS) -o $@ selftest/selftest.c selftest/selftest_main_host.c $(CORE) \
 	    $(PROTO) -lm
-$(B)/host/vdp_fw: $(APP) hal/host/hal_host.c hal/host/board_model.c $(CORE) $(PROTO) \
+$(B)/host/vdp_fw: $(APP) app/main.c hal/host/hal_host.c hal/host/board_model.h hal/host/board_model.c $(CORE) $(PROTO) \
                   app/fw_app.h hal/hal.h | $(B)/host
-	$(CC) $(HOST_CFLAGS) -D_DEFAULT_SOURCE -o $@ $(APP) hal/host/hal_host.c \
+	$(CC) $(HOST_CFLAGS) -o $@ $(APP) app/main.c hal/host/hal_host.c \
 	    hal/host/board_model.c $(CORE) $(PROTO) -lm -lutil
 
 target: $(B)/stm32g4/vdp_fw.elf
 $(B)/stm32g4/vdp_fw.elf: $(APP) hal/stm32g4/hal_stm32g4.c hal/stm32g4/startup_stm32g474.c \
                          hal/stm32g4/stm32g474.ld $(CORE) $(PROTO) | $(B)/stm32g4
 	$(ARM_CC) $(ARM_CFLAGS) $(ARM_LDFLAGS) -T hal/stm32g4/stm32g474.ld \
-	    -Wl,-Map=$(B)/stm32g4/vdp_fw.map -o $@ $(APP) hal/stm32g4/hal_stm32g4.c \
+	    -Wl,-Map=$(B)/stm32g4/vdp_fw.map -o $@ $(APP) app/main.c hal/stm32g4/hal_stm32g4.c \
 	    hal/stm32g4/startup_stm32g474.c $(CORE) $(PROTO) -lm
 	$(ARM_OBJCOPY) -O binary $@ $(B)/stm32g4/vdp_fw.bin
 	$(ARM_SIZE) $@
@@ -53,7 +53,7 @@ $(B)/stm32g4/vdp_fw.elf: $(APP) hal/stm32g4/hal_stm32g4.c hal/stm32g4/startup_st
 qemu-test: $(B)/qemu/selftest.elf
 	$(QEMU) -M mps2-an386 -cpu cortex-m4 -nographic -monitor none -serial none \
 	    -semihosting-config enable=on,target=native -kernel $<
-$(B)/qemu/selftest.elf: selftest/selftest.c hal/qemu/startup_mps2.c hal/qemu/mps2_an386.ld \
+$(B)/qemu/selftest.elf: selftest/selftest.c selftest/selftest.h hal/qemu/startup_mps2.c hal/qemu/mps2_an386.ld \
                         $(CORE) $(PROTO) protocol/golden_vectors.inc core/golden_law.inc \
                         | $(B)/qemu
 	$(ARM_CC) $(ARM_CFLAGS) $(ARM_LDFLAGS) -T hal/qemu/mps2_an386.ld -o $@ \

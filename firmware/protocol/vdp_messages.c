@@ -15,7 +15,7 @@ static const struct { uint8_t type; const char *head, *tail; } LAYOUTS[] = {
     {VDP_MSG_DAQ_U, "If", ""},
     {VDP_MSG_ACK, "BBH", ""},
     {VDP_MSG_TELEMETRY, "IBBH", "fffffffff"},
-    {VDP_MSG_STATUS, "BBBBIIIIHHfHBx", ""},
+    {VDP_MSG_STATUS, "BBBBIIIIHHfHBxI", ""},
     {VDP_MSG_DAQ_SAMPLE, "IffH", ""},
 };
 

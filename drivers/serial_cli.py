@@ -1,0 +1,35 @@
+"""CLI options of `--device serial` (a hil.cli plugin): they land in [device_options]."""
+
+from __future__ import annotations
+
+import argparse
+
+from hil import cli
+
+
+def _add(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("microcontroller (--device serial)")
+    g.add_argument("--port", help="serial port of the firmware, e.g. /dev/ttyACM0")
+    g.add_argument("--baud", type=int, help="link baud rate (default 2000000)")
+    g.add_argument("--serial-mode", choices=("loop", "daq"),
+                   help="loop: the firmware runs the control law (default); daq: the host "
+                        "computes u, the MCU samples and writes (rate limited by the link)")
+    g.add_argument("--telemetry-decimation", type=int, metavar="N",
+                   help="send every N-th sample (default: the smallest the link carries)")
+    g.add_argument("--silence-ms", type=int,
+                   help="firmware stops, u = 0 V, after this long without a host frame "
+                        "(default 200)")
+
+
+def _config(a: argparse.Namespace, data: dict) -> None:
+    opts = {"port": getattr(a, "port", None), "baud": getattr(a, "baud", None),
+            "mode": getattr(a, "serial_mode", None),
+            "decimation": getattr(a, "telemetry_decimation", None),
+            "silence_ms": getattr(a, "silence_ms", None)}
+    opts = {k: v for k, v in opts.items() if v is not None}
+    if opts:
+        data["device_options"] = {**data.get("device_options", {}), **opts}
+
+
+cli.OPTION_ADDERS.append(_add)
+cli.CONFIG_ADDERS.append(_config)
