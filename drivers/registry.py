@@ -21,6 +21,7 @@ DEVICES: dict[str, DeviceEntry] = {
                        "simulated board: a model of the circuit behind a +-10 V 16-bit DAQ"),
     "mock": DeviceEntry("drivers.mock:make_mock_device",
                         "scripted y values for unit tests; records every write"),
+    "nidaq": DeviceEntry("drivers.nidaq:make_nidaq_device", "NI-DAQmx board: AI y, AO u, HWTSP"),
 }
 
 
@@ -33,3 +34,4 @@ def device_factory(name: str) -> Callable[..., Device]:
         raise ValueError(f"unknown device {name!r} (choose from {', '.join(DEVICES)})")
     module, _, attr = DEVICES[name].factory.partition(":")
     return getattr(importlib.import_module(module), attr)
+register("serial", "drivers.serial_device:make_serial_device", "MCU firmware over a serial link")

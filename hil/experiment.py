@@ -180,7 +180,7 @@ def run(
         raise HilError(f"{cfg.device}: {exc}") from None
     try:
         with _stop_on_signals(stop), rt_ctx as rt:
-            outcome = run_loop(
+            outcome = (getattr(dev, "loop_runner", None) or run_loop)(  # serial: on the MCU
                 dev, law, cfg.n_samples, cfg.period_s, [mem, *extra_sinks], pacer,
                 disturbance=dist, block_rows=block_rows, stop=stop, on_block=hooks,
                 max_overruns=p.max_overruns,
