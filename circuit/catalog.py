@@ -17,11 +17,20 @@ def _reduced(board: Board, parts: str) -> BoardModel:
     return ReducedBoard(board, parts)
 
 
+def _full(board: Board, parts: str) -> BoardModel:
+    from circuit.full import FullBoard  # numba: imported only when chosen
+
+    return FullBoard(board, parts)
+
+
 BOARD_MODELS: dict[str, Callable[[Board, str], BoardModel]] = {
+    "full": _full,
     "reduced": _reduced,
     "ideal": _ideal,
 }
 DESCRIPTIONS = {
+    "full": "component-level (SPICE-equivalent) model: every R, C, LM741 and AD633 "
+            "macro-model, MNA + trapezoidal + Newton",
     "reduced": "two-state board model: eps, b and offsets/bias currents from the netlist",
     "ideal": "the paper's ODE (1) with eps = 0.1, b = 1",
 }

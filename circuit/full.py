@@ -98,7 +98,7 @@ class FullBoard:
         b[n], b[n + 1] = x1_v, -x2_v
         B = np.vstack([m.B, np.zeros((ns, self.nf))])
         E = np.hstack([m.E, np.zeros((self.nc, ns))])
-        x = newton_dense(A, b, B, E, m.laws, np.zeros(n + ns))
+        x = newton_dense(A, b, B, E, m)
         return x[:n], x[n:]
 
     def _dac_sensitivity(self, x: np.ndarray) -> np.ndarray:

@@ -125,7 +125,7 @@ def expand_multiplier(x: Multiplier, m: MultiplierMacro,
 
 
 def _g(x: float) -> str:
-    return f"{x:.17g}"
+    return repr(float(x))
 
 
 def _spice_sat(x: str, headroom_v: float) -> str:

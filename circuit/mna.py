@@ -15,6 +15,7 @@ import numpy as np
 from circuit.elements import (
     GROUND,
     LAW_PRODUCT_TANH,
+    LAW_SAT,
     Cap,
     Element,
     ISrc,
@@ -134,23 +135,54 @@ class Mna:
             self._stamp_g(A, cap.a, cap.b, 2.0 * cap.farad / h_s)
         return A
 
-    def laws(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(f, df/dc as a dense n_f x n_c matrix) at controls c."""
+    def laws(self, c: np.ndarray, unsaturated: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(f, df/dc as a dense n_f x n_c matrix) at controls c. `unsaturated`: the tanh
+        stages without their slew limit (isat x 1e9), a smooth start for Newton."""
         nf, nc = len(self.ftype), len(self.controls)
         f = np.zeros(nf)
         d = np.zeros((nf, 3))
-        eval_laws(self.ftype, self.fpar, self.fctrl, c, f, d)
+        fpar = self.fpar
+        if unsaturated:
+            fpar = fpar.copy()
+            fpar[self.ftype != LAW_SAT, 0] *= 1e9
+        eval_laws(self.ftype, fpar, self.fctrl, c, f, d)
         Dfc = np.zeros((nf, nc))
         for k in range(nf):
             for m in range(3 if self.ftype[k] == LAW_PRODUCT_TANH else 1):
                 Dfc[k, self.fctrl[k, m]] += d[k, m]
         return f, Dfc
 
+    def linear_laws(self) -> tuple[np.ndarray, np.ndarray]:
+        """(f0, J0): every law replaced by its small-signal line, f ~ f0 + J0 c (tanh
+        stages unsaturated, product terms dropped, clamps open): a Newton start that
+        keeps high-gain stages out of saturation, as SPICE's source stepping does."""
+        nf, nc = len(self.ftype), len(self.controls)
+        f0, J0 = np.zeros(nf), np.zeros((nf, nc))
+        for k, t in enumerate(self.ftype):
+            gm = self.fpar[k, 1]
+            if t == LAW_PRODUCT_TANH:
+                f0[k] = gm * self.fpar[k, 3]
+                J0[k, self.fctrl[k, 2]] = gm
+            elif t == LAW_SAT:
+                J0[k, self.fctrl[k, 0]] = 1.0
+            else:
+                f0[k] = gm * self.fpar[k, 2]
+                J0[k, self.fctrl[k, 0]] = gm
+        return f0, J0
 
-def newton_dense(A: np.ndarray, b: np.ndarray, B: np.ndarray, E: np.ndarray, laws,
-                 x0: np.ndarray, tol: float = 1e-13, max_it: int = 100) -> np.ndarray:
-    """Solve A x = b + B f(E x) by damped dense Newton (used for initial conditions)."""
-    x = x0.copy()
+
+def newton_dense(A: np.ndarray, b: np.ndarray, B: np.ndarray, E: np.ndarray, mna: Mna,
+                 tol: float = 1e-13, max_it: int = 100) -> np.ndarray:
+    """Solve A x = b + B f(E x) by damped dense Newton (used for initial conditions):
+    from the small-signal solution, first without slew saturation, then with it."""
+    f0, J0 = mna.linear_laws()
+    x = np.linalg.solve(A - B @ J0 @ E, b + B @ f0)
+    for unsat in (True, False):
+        x = _newton(A, b, B, E, lambda c, u=unsat: mna.laws(c, u), x, tol, max_it)
+    return x
+
+
+def _newton(A, b, B, E, laws, x, tol, max_it):
     for _ in range(max_it):
         f, Dfc = laws(E @ x)
         res = A @ x - b - B @ f
@@ -159,7 +191,7 @@ def newton_dense(A: np.ndarray, b: np.ndarray, B: np.ndarray, E: np.ndarray, law
         step = np.max(np.abs(dx))
         if step > 1.0:  # limit each update to 1 V, as SPICE limits junction steps
             dx /= step
-        x += dx
+        x = x + dx
         if step < tol:
             return x
     raise RuntimeError("initial-condition Newton did not converge")

@@ -19,6 +19,9 @@ class DeviceEntry:
 DEVICES: dict[str, DeviceEntry] = {
     "sim": DeviceEntry("sim_backend.device:make_sim_device",
                        "simulated board: a model of the circuit behind a +-10 V 16-bit DAQ"),
+    "ngspice": DeviceEntry("drivers.ngspice:make_ngspice_device",
+                           "the exported netlist in libngspice as the plant (lockstep "
+                           "co-simulation), behind the same DAQ model as sim"),
     "mock": DeviceEntry("drivers.mock:make_mock_device",
                         "scripted y values for unit tests; records every write"),
     "nidaq": DeviceEntry("drivers.nidaq:make_nidaq_device", "NI-DAQmx board: AI y, AO u, HWTSP"),
