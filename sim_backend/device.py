@@ -96,6 +96,19 @@ class SimDevice(DeviceBase):
         """The board's (x1, x2) at the last sample instant, for the recording."""
         return self.model.x1_v, self.model.x2_v
 
+    def describe(self) -> dict:
+        """For the run summary: what was simulated."""
+        from circuit.netlist import vdp_parameters
+
+        d = {"board_model": self.model.name, "adc": repr(self.adc), "dac": repr(self.dac),
+             "noise_std_v": self.noise_std_v, "io_delay_periods": self.io_delay_periods,
+             "seed": self.seed, "dac_v_after_stop": self.last_written_v}
+        board = getattr(self.model, "board", None)
+        if board is not None:
+            d["eps"], d["b"] = vdp_parameters(board)
+            d["parts"] = self.model.parts.name
+        return d
+
     def stop(self) -> None:
         if self.started:
             self._reset_dac()

@@ -1,0 +1,26 @@
+"""Suite-wide test policy.
+
+Tests that need a system package (marker `ngspice` or `firmware`) skip with a stated
+reason on a machine without it. CI sets HIL_REQUIRE_SYSTEM_DEPS=1 after installing
+the packages: there, such a skip is turned into a failure, so a broken install can
+never pass as a green run.
+"""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+_SYSTEM_MARKERS = ("ngspice", "firmware")
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    outcome = yield
+    report = outcome.get_result()
+    if (report.skipped and os.environ.get("HIL_REQUIRE_SYSTEM_DEPS")
+            and any(item.get_closest_marker(m) for m in _SYSTEM_MARKERS)):
+        report.outcome = "failed"
+        reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr
+        report.longrepr = f"skipped in CI, where system packages are required: {reason}"
