@@ -24,3 +24,8 @@ def pytest_runtest_makereport(item, call):
         report.outcome = "failed"
         reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else report.longrepr
         report.longrepr = f"skipped in CI, where system packages are required: {reason}"
+
+
+def pytest_addoption(parser):
+    parser.addoption("--nidaq-device", default=None, metavar="DEV",
+                     help="NI device for the nidaq_hw tests, e.g. Dev1 (or HIL_NIDAQ_DEVICE)")
