@@ -59,8 +59,8 @@ def test_taylor_never_worse_than_euler(errors, controller):
 def test_euler_velocity_bias_is_first_order_and_taylor_removes_it(errors, controller):
     # Euler: x2_hat - x2 ~ (h/2) x2', with |x2'| <= 9 V/s^2 for sin(3t): ~1.1e-3 at
     # 4 kHz, halving with h. Taylor: O(h^2), at least 100x smaller at 4 kHz.
-    e_eu4, e_eu8 = errors[(controller, "euler", 4000.0)][1], errors[(controller, "euler", 8000.0)][1]
-    e_ta4, e_ta8 = errors[(controller, "taylor", 4000.0)][1], errors[(controller, "taylor", 8000.0)][1]
+    e_eu4, e_eu8 = (errors[(controller, "euler", r)][1] for r in (4000.0, 8000.0))
+    e_ta4, e_ta8 = (errors[(controller, "taylor", r)][1] for r in (4000.0, 8000.0))
     h = 1 / 4000.0
     assert 0.5 * (h / 2 * 9.0) < e_eu4 < 2.0 * (h / 2 * 9.0)
     assert 1.7 < e_eu4 / e_eu8 < 2.3
