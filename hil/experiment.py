@@ -143,8 +143,13 @@ class _Progress:
 def run(
     cfg: RunConfig, *, device: Device | None = None, progress: bool = False,
     write: bool = True, extra_sinks=(), on_block=None, stop: StopFlag | None = None,
+    service=None,
 ) -> RunResult:
-    """Run one experiment; writes the run folder unless write=False."""
+    """Run one experiment; writes the run folder unless write=False.
+
+    `service` (hil.service.ServiceOptions): telemetry, commands and consumer processes;
+    None = hil.service.options_for (paced runs with a run folder get the streaming
+    recorder and the command channel; lockstep runs get nothing unless asked)."""
     config_mod.validate(cfg)
     ref, dist = signals(cfg)
     dev = device if device is not None else make_device(cfg)
@@ -165,33 +170,55 @@ def run(
     stop = stop or StopFlag()
     bar = _Progress(cfg.n_samples, progress and cfg.duration_s >= 5.0)
 
-    def hooks(k: int) -> None:
+    from hil import service as service_mod
+
+    svc_opts = service if service is not None else service_mod.options_for(paced, write)
+    svc = None
+    if svc_opts is not None:
+        if run_dir is not None:  # on disk before the loop starts: a killed run keeps it
+            (run_dir / "config.toml").write_text(config_mod.dumps(cfg))
+        svc = service_mod.LoopService(svc_opts, cfg, dev.info, law, pacer, stop, run_dir,
+                                      run_dir / "config.toml" if run_dir else None)
+
+    def hooks(k: int):
         bar(k)
+        new_w = svc.on_block(k) if svc is not None else None
         if on_block is not None:
             on_block(k)
+        return new_w
 
     p = cfg.pacing
     rt_ctx = realtime_context(fifo=p.fifo, priority=p.fifo_priority, mlock=p.mlock, cpu=p.cpu) \
         if paced else contextlib.nullcontext(None)
     try:
-        dev.open(cfg.rate_hz)
-    except DeviceError as exc:
-        dev.close()
-        raise HilError(f"{cfg.device}: {exc}") from None
-    try:
-        with _stop_on_signals(stop), rt_ctx as rt:
-            outcome = (getattr(dev, "loop_runner", None) or run_loop)(  # serial: on the MCU
-                dev, law, cfg.n_samples, cfg.period_s, [mem, *extra_sinks], pacer,
-                disturbance=dist, block_rows=block_rows, stop=stop, on_block=hooks,
-                max_overruns=p.max_overruns,
-            )
+        try:
+            dev.open(cfg.rate_hz)
+        except DeviceError as exc:
+            dev.close()
+            raise HilError(f"{cfg.device}: {exc}") from None
+        try:
+            if svc is not None:  # consumers connected before the first period
+                svc.start()
+                extra_sinks = (*extra_sinks, *svc.sinks())
+            with _stop_on_signals(stop), rt_ctx as rt:
+                outcome = (getattr(dev, "loop_runner", None) or run_loop)(  # serial: on the MCU
+                    dev, law, cfg.n_samples, cfg.period_s, [mem, *extra_sinks], pacer,
+                    disturbance=dist, block_rows=block_rows, stop=stop, on_block=hooks,
+                    max_overruns=p.max_overruns,
+                )
+        finally:
+            bar.close()
+            dev.close()
+        table = mem.table()
+        svc_summary = svc.finish(outcome, table) if svc is not None else {}
     finally:
-        bar.close()
-        dev.close()
-    table = mem.table()
+        if svc is not None:
+            svc.close()
     summary = make_summary(cfg, law, dev, pacer, outcome, table, rt)
+    summary.update(_json_safe(svc_summary))
     if run_dir is not None:
-        write_samples(run_dir / "samples", table)
+        if "recording" not in svc_summary:  # else streamed by the recorder (gaps filled)
+            write_samples(run_dir / "samples", table)
         (run_dir / "config.toml").write_text(config_mod.dumps(cfg))
         summary["run_dir"] = str(run_dir)
         write_json(run_dir / "summary.json", summary)

@@ -60,7 +60,7 @@ def run_loop(
     disturbance: Signal | None = None,
     block_rows: int = 40,
     stop: StopFlag | None = None,
-    on_block: Callable[[int], None] | None = None,
+    on_block: Callable[[int], Signal | None] | None = None,
     max_overruns: int | None = None,
 ) -> LoopOutcome:
     """Run up to n_samples periods; the device must be open. Returns how it ended."""
@@ -119,8 +119,10 @@ def run_loop(
             if j == width:
                 flush()
                 if on_block is not None:
-                    on_block(k)
+                    new_w = on_block(k)  # may swap law parameters; returns a new w or None
                     obs, ctl = law.observer, law.controller
+                    if new_w is not None:
+                        dist = None if isinstance(new_w, Zero) else new_w
                 if max_overruns is not None and pacer.overruns > max_overruns:
                     reason = f"overrun limit: {pacer.overruns} late periods > {max_overruns}"
                     break
