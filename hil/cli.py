@@ -12,13 +12,15 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from circuit.parts import PART_SETS
 from hil import config as config_mod
 from hil.errors import ConfigError, HilError
 from hil.gains import CONTROLLER_TITLES, CONTROLLERS, PRESETS
 
 # Extension points for other packages (devices, telemetry, circuit export). A module
 # named in PLUGINS appends to these lists when imported.
-PLUGINS: list[str] = ["drivers.serial_cli", "drivers.nidaq_cli", "hil.telemetry_cli"]
+PLUGINS: list[str] = ["drivers.serial_cli", "drivers.nidaq_cli", "hil.telemetry_cli",
+                      "circuit.cli"]
 # Add subcommands: f(subparsers).
 EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 # Add options to `run`, `table` and `gains`: f(parser).
@@ -34,17 +36,13 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _kv_floats(text: str) -> dict[str, float]:
-    out = {}
-    for item in filter(None, (p.strip() for p in text.split(","))):
-        key, eq, value = item.partition("=")
-        if not eq:
-            raise ConfigError(f"expected name=value, got {item!r}")
-        try:
-            out[key.strip()] = float(value)
-        except ValueError:
-            raise ConfigError(f"gain {key.strip()} must be a number, got {value!r}") from None
-    return out
+def _gains(option: str, text: str) -> dict[str, float]:
+    from hil.reference import parse_assignments
+
+    try:
+        return parse_assignments(text)
+    except ValueError as exc:
+        raise ConfigError(f"{option}: {exc}") from None
 
 
 def add_run_options(p: argparse.ArgumentParser, *, controller: bool = True) -> None:
@@ -73,7 +71,7 @@ def add_run_options(p: argparse.ArgumentParser, *, controller: bool = True) -> N
     p.add_argument("--name", help="run folder name suffix")
     sim = p.add_argument_group("simulated board (--device sim)")
     sim.add_argument("--circuit", help="board model (see `hil devices`)")
-    sim.add_argument("--parts", choices=("ideal", "typical", "worst"),
+    sim.add_argument("--parts", choices=tuple(PART_SETS),
                      help="op-amp/multiplier non-idealities (default typical)")
     sim.add_argument("--noise-v", type=float, help="ADC noise std in V (default 3e-4)")
     sim.add_argument("--io-delay-periods", type=float,
@@ -108,9 +106,9 @@ def config_from_args(a: argparse.Namespace, controller: str | None = None) -> co
     gains = {"preset": a.gains, "xi": a.xi, "zeta": a.zeta, "gain_set": a.gain_set}
     gains = {k: v for k, v in gains.items() if v is not None}
     if a.gain:
-        gains["controller"] = _kv_floats(a.gain)
+        gains["controller"] = _gains("--gain", a.gain)
     if a.observer_gain:
-        gains["observer"] = _kv_floats(a.observer_gain)
+        gains["observer"] = _gains("--observer-gain", a.observer_gain)
     if gains:
         data["gains"] = gains
     sim = {"circuit": a.circuit, "parts": a.parts, "noise_std_v": a.noise_v,
