@@ -131,16 +131,21 @@ def sample(sig: Signal, t_s: np.ndarray) -> np.ndarray:
     return np.array([sig(float(t)) for t in t_s])
 
 
-def parse_cli_signal(text: str) -> tuple[str, dict]:
-    """Parse `kind:key=value,key=value` (e.g. `sine:amplitude_v=1,omega_rad_s=3`)."""
-    kind, _, rest = text.partition(":")
-    params: dict = {}
-    for item in filter(None, (p.strip() for p in rest.split(","))):
+def parse_assignments(text: str) -> dict[str, float]:
+    """Parse `key=value,key=value` with numeric values (CLI signals and gains)."""
+    params: dict[str, float] = {}
+    for item in filter(None, (p.strip() for p in text.split(","))):
         key, eq, value = item.partition("=")
         if not eq:
-            raise ValueError(f"expected key=value in {text!r}, got {item!r}")
+            raise ValueError(f"expected key=value, got {item!r}")
         try:
             params[key.strip()] = float(value)
         except ValueError:
-            raise ValueError(f"{key.strip()} must be a number in {text!r}") from None
-    return kind.strip(), params
+            raise ValueError(f"{key.strip()} must be a number, got {value.strip()!r}") from None
+    return params
+
+
+def parse_cli_signal(text: str) -> tuple[str, dict]:
+    """Parse `kind:key=value,key=value` (e.g. `sine:amplitude_v=1,omega_rad_s=3`)."""
+    kind, _, rest = text.partition(":")
+    return kind.strip(), parse_assignments(rest)
