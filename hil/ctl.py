@@ -52,9 +52,9 @@ def _signal(text: str) -> dict:
 
 
 def _gains(text: str | None) -> dict:
-    from hil.cli import _kv_floats
+    from hil.cli import _gains as parse_gains
 
-    return _kv_floats(text) if text else {}
+    return parse_gains("--gain", text) if text else {}
 
 
 def build_request(a: argparse.Namespace) -> dict:
