@@ -2,19 +2,27 @@
 PY      ?= python3
 VENV    := .venv
 BIN     := $(VENV)/bin
-STAMP   := $(VENV)/.installed
+BASE    := $(VENV)/.installed-base
+DEV     := $(VENV)/.installed-dev
 DEMO    := runs/demo
 
 .PHONY: demo test bench lint system-deps clean
 
-$(STAMP): pyproject.toml
+$(VENV)/bin/python:
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
+
+$(BASE): pyproject.toml $(VENV)/bin/python
+	$(BIN)/pip install --quiet -e .
+	touch $(BASE)
+
+# Test and bench tools, rerun-sdk (~300 MB) and nidaqmx come with the dev extra.
+$(DEV): pyproject.toml $(BASE)
 	$(BIN)/pip install --quiet -e '.[dev]'
-	touch $(STAMP)
+	touch $(DEV)
 
 # The paper's experiment on the simulated board: all five controllers, Table V, figures.
-demo: $(STAMP)
+demo: $(BASE)
 	rm -rf $(DEMO)
 	$(BIN)/hil table --out $(DEMO)
 	$(BIN)/hil plot $(DEMO)/*/ --out $(DEMO)/figures > /dev/null
@@ -25,14 +33,14 @@ demo: $(STAMP)
 system-deps:
 	@bash .ci/system-deps.sh
 
-test: $(STAMP) system-deps
+test: $(DEV) system-deps
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -ra
 
-bench: $(STAMP)
+bench: $(DEV)
 	$(BIN)/python -m benchmarks
 
-lint: $(STAMP)
+lint: $(DEV)
 	$(BIN)/ruff check .
 
 clean:
