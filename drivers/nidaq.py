@@ -88,6 +88,7 @@ class NidaqDevice(DeviceBase):
         self._read_one = self._write_one = None
         self._wait = None
         self._running = False
+        self._clock_running = False  # HWTSP: the AI sample clock (and so AO updates) runs
         self._late = 0
         self._late_index: list[int] = []
         self._k = 0
@@ -245,6 +246,7 @@ class NidaqDevice(DeviceBase):
                 self._running = True
                 self._ao.start()
                 self._ai.start()
+                self._clock_running = True
             except self._daq_error as exc:
                 raise DeviceError(describe_daq_error(exc)) from None
         self._k = 0
@@ -308,13 +310,15 @@ class NidaqDevice(DeviceBase):
             return
         self._running = False
         zero_ok = False
-        try:
-            self._write_one(self.info.safe_u_v, self._timeout_s)
-            if self._wait is not None:
-                self._wait()  # the edge that outputs the 0 V sample
-            zero_ok = True
-        except Exception as exc:  # the device may be gone: still stop, still try 0 V
-            self.stop_errors.append(f"write 0 V: {describe_daq_error(exc)}")
+        if self._wait is None or self._clock_running:  # else no clock edge would output it
+            try:
+                self._write_one(self.info.safe_u_v, self._timeout_s)
+                if self._wait is not None:
+                    self._wait()  # the edge that outputs the 0 V sample
+                zero_ok = True
+            except Exception as exc:  # the device may be gone: still stop, still try 0 V
+                self.stop_errors.append(f"clocked 0 V: {describe_daq_error(exc)}")
+        self._clock_running = False
         for name, task in (("AO", self._ao), ("AI", self._ai)):
             try:
                 task.stop()
