@@ -14,6 +14,7 @@ sends a heartbeat every `heartbeat_ms` and STOP on Ctrl-C or any fault.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import statistics
 import time
@@ -145,10 +146,9 @@ class SerialDevice(DeviceBase):
     def stop(self) -> None:
         if self.link is not None and self.running:
             self.running = False
-            try:
+            # if the link is gone, the firmware's silence timeout makes it safe anyway
+            with contextlib.suppress(DeviceError):
                 self.link.send(sp.STOP)
-            except DeviceError:
-                pass  # the firmware's silence timeout makes it safe anyway
 
     def close(self) -> None:
         if self.link is not None:

@@ -8,6 +8,7 @@ one-line DeviceError.
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 from drivers import serial_protocol as sp
@@ -99,10 +100,8 @@ class SerialLink:
                           f"(is it running, at this baud rate?)")
 
     def close(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # a dead port must not mask the original fault
             self.ser.close()
-        except Exception:  # closing a dead port must not mask the original fault
-            pass
 
 
 def status_dict(payload: bytes) -> dict:

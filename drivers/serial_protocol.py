@@ -111,15 +111,23 @@ def _formats(msg_type: int) -> tuple[struct.Struct, struct.Struct | None]:
 def pack(msg_type: int, values: tuple | list, tail: list | None = None) -> bytes:
     """Payload of `msg_type` from its field values (and repeated tail groups)."""
     head_s, tail_s = _formats(msg_type)
+    _, head_f, tail_f = LAYOUTS[msg_type]
     try:
-        out = head_s.pack(*values)
+        out = head_s.pack(*_typed(head_f, values))
         if tail:
             if tail_s is None:
                 raise ProtocolError(f"{LAYOUTS[msg_type][0]} has no repeated part")
-            out += b"".join(tail_s.pack(*row) for row in tail)
+            out += b"".join(tail_s.pack(*_typed(tail_f, row)) for row in tail)
     except struct.error as exc:
         raise ProtocolError(f"{LAYOUTS[msg_type][0]}: {exc}") from None
     return out
+
+
+def _typed(fmt: str, values) -> list:
+    """Integral floats (as parsed from text) become ints for the B/H/I fields."""
+    letters = fmt.replace("x", "")
+    return [int(v) if c in "BHI" and isinstance(v, float) and v.is_integer() else v
+            for c, v in zip(letters, values, strict=False)] + list(values[len(letters):])
 
 
 def unpack(msg_type: int, payload: bytes) -> tuple[tuple, list[tuple]]:

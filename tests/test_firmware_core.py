@@ -24,7 +24,7 @@ from hil.reference import Sine
 from tests.test_firmware_build import FIRMWARE, host_artifact
 
 sys.path.insert(0, str(FIRMWARE / "tools"))
-import float_bound  # noqa: E402
+import float_bound
 
 RATE_HZ = 4000.0
 H = 1.0 / RATE_HZ

@@ -48,7 +48,8 @@ def frames() -> list[tuple[str, int, int, list[float], list[list[float]]]]:
         ("daq_u", sp.DAQ_U, 7, [123456, f32(-9.87654)], []),
         ("ack", sp.ACK, 8, [sp.SET_GAINS, 2, 2], []),
         ("telemetry", sp.TELEMETRY, 9, [4000, 8, 1, 3], tele),
-        ("status", sp.STATUS, 10, [1, 2, 3, 0, 40000, 2, 5, 0, 201, 2048, 4000.0, 1, 1, 2000000], []),
+        ("status", sp.STATUS, 10,
+         [1, 2, 3, 0, 40000, 2, 5, 0, 201, 2048, 4000.0, 1, 1, 2000000], []),
         ("daq_sample", sp.DAQ_SAMPLE, 11, [77, f32(0.5), f32(-1.25), 4], []),
     ]
 

@@ -17,6 +17,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/prctl.h>
 #include <sys/time.h>
 #include <termios.h>
 #include <time.h>
@@ -123,6 +124,7 @@ void hal_init(int argc, char **argv) {
     printf("PTY %s\n", name);
     fflush(stdout);
     H.tokens_t = H.last_kick = now_s();
+    prctl(PR_SET_TIMERSLACK, 1000UL, 0UL, 0UL, 0UL); /* wake within ~1 us of a deadline */
     signal(SIGALRM, on_alarm);
     struct itimerval it = {{0, 20000}, {0, 20000}};
     setitimer(ITIMER_REAL, &it, NULL);

@@ -1,0 +1,253 @@
+"""End to end: the firmware built for the host (board model behind its ADC/DAC, UART on
+a pseudo-terminal) driven by the real pyserial driver through `hil run --device serial`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from circuit.netlist import vdp_parameters
+from drivers import serial_protocol as sp
+from drivers.serial_device import LSB_V, SerialDevice, dac_v
+from drivers.serial_link import SerialLink
+from hil import cli
+from hil.recording import read_samples
+from hil.samples import COL
+from tests.test_firmware_build import host_artifact
+
+pytest.importorskip("serial")
+
+
+class Firmware:
+    """The host build as a process; the board's eps and b come from the netlist."""
+
+    def __init__(self, tmp: Path, *extra: str) -> None:
+        eps, b = vdp_parameters()
+        self.events = tmp / "events.log"
+        self.proc = subprocess.Popen(
+            [str(host_artifact("vdp_fw")), "--eps", repr(eps), "--b", repr(b),
+             "--noise-v", "1e-3", "--events", str(self.events), *extra],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        line = self.proc.stdout.readline().split()
+        assert line and line[0] == "PTY", f"firmware did not start: {line}"
+        self.port = line[1]
+
+    def event_lines(self) -> list[list[str]]:
+        return [ln.split() for ln in self.events.read_text().splitlines()]
+
+    def close(self) -> None:
+        self.proc.terminate()
+        self.proc.wait(timeout=5)
+
+
+@pytest.fixture
+def firmware(tmp_path):
+    fw = Firmware(tmp_path)
+    yield fw
+    fw.close()
+
+
+# The product default is 200 ms; on this shared 2-vCPU VM the test process itself can be
+# descheduled for 100+ ms, so runs that are not about the silence timeout use 1 s.
+ROBUST_SILENCE = ["--silence-ms", "1000"]
+
+
+def _run(args: list[str], tmp: Path) -> tuple[int, dict | None, np.ndarray | None]:
+    if "serial" in args and "--silence-ms" not in args:
+        args = [*args, *ROBUST_SILENCE]
+    rc = cli.main(["run", *args, "--out", str(tmp / "runs"), "--quiet"])
+    runs = sorted((tmp / "runs").glob("*/summary.json")) if (tmp / "runs").exists() else []
+    if not runs:
+        return rc, None, None
+    return rc, json.loads(runs[-1].read_text()), read_samples(runs[-1].parent)
+
+
+def test_hil_run_serial_tracks_sin3t(firmware, tmp_path):
+    rc, summary, tab = _run(["--controller", "stsmc", "--device", "serial", "--port",
+                             firmware.port, "--duration", "4"], tmp_path)
+    assert rc == 0, summary
+    d = summary["device_details"]
+    assert d["telemetry_decimation"] == 1
+    assert d["firmware_stop_reason"] == "done" and d["firmware_samples"] == 16000
+    # every sample recorded, in order, on the firmware's time base
+    assert len(tab) == 16000 and d["telemetry_samples_lost"] == 0
+    assert np.allclose(np.diff(tab[:, COL["t_s"]]), 1 / 4000.0)
+    t, y, yd = tab[:, COL["t_s"]], tab[:, COL["y_v"]], tab[:, COL["yd_v"]]
+    assert np.allclose(yd, np.sin(3 * t), atol=1e-6)  # float32 reference, phase in double
+    # Tracking: after the 2 s transient the error must sit inside the settling band
+    # (0.05 V = 5 % of the amplitude); an untracked board oscillates at ~2 V.
+    steady = t >= 2.0
+    rms = float(np.sqrt(np.mean((y[steady] - yd[steady]) ** 2)))
+    assert rms < 0.05, rms
+    # the DAC output is u (+ w = 0) clipped and 12-bit quantized: within one LSB of that
+    u_cmd, u_dac = tab[:, COL["u_cmd_v"]], tab[:, COL["u_dac_v"]]
+    want = np.array([dac_v(u) for u in u_cmd])
+    assert np.max(np.abs(u_dac - want)) <= LSB_V * 1.0001
+    assert np.mean(u_dac == want) > 0.999
+    # the observer on the MCU follows the measurement (noise 1 mV + 1.4 mV quantization)
+    assert float(np.sqrt(np.mean((tab[steady, COL["x1_hat_v"]] - y[steady]) ** 2))) < 0.01
+
+
+def test_ctrl_c_stops_the_firmware_and_zeroes_the_dac(firmware, tmp_path):
+    from hil import config as config_mod
+    from hil import experiment
+    from hil.loop import StopFlag
+
+    cfg = config_mod.from_dict({"device": "serial", "duration_s": 30.0,
+                                "device_options": {"port": firmware.port,
+                                                   "silence_ms": 1000},
+                                "out_dir": str(tmp_path / "runs")})
+    stop = StopFlag()
+    threading.Timer(1.0, stop.request, args=("SIGINT",)).start()
+    t0 = time.monotonic()
+    res = experiment.run(cfg, stop=stop)
+    assert time.monotonic() - t0 < 10
+    assert res.outcome.stop_reason == "stopped (SIGINT)"
+    assert res.summary["device_details"]["firmware_stop_reason"] == "host stop"
+    safe = [e for e in firmware.event_lines() if e[1] == "safe"]
+    assert safe and safe[-1][2] == "1"  # stop reason 1 = host STOP, DAC at code 2048
+    # every sample the firmware ran before the STOP is in the recording
+    assert 0 < len(res.table) == res.summary["device_details"]["firmware_samples"]
+
+
+def test_host_silence_drives_the_dac_safe_within_the_stated_time(firmware):
+    link = SerialLink(firmware.port, 2_000_000)
+    try:
+        link.request(sp.START, (sp.MODE_LOOP, 1, 200, 4000.0, 0))
+        t_last = time.monotonic()  # the START frame was the host's last
+        final = None
+        deadline = time.monotonic() + 5
+        while final is None and time.monotonic() < deadline:
+            for f in link.poll(0.01):
+                if f.msg_type == sp.STATUS:
+                    final = dict(zip(sp.STATUS_FIELDS, sp.unpack(sp.STATUS, f.payload)[0],
+                                     strict=True))
+        assert final is not None, "no STATUS after host silence"
+        assert final["state"] == sp.STATE_IDLE and final["stop_reason"] == 2
+        assert final["dac_code"] == 2048
+        # firmware clock: from the last valid frame to the safe write. Checked each
+        # main-loop pass (<= 5 ms apart on the host build), so 200 < t <= 206 ms.
+        assert 200 < final["silence_ms"] <= 206
+        # independent clock (both CLOCK_MONOTONIC): the event log's safe-write instant.
+        safe = [e for e in firmware.event_lines() if e[1] == "safe"]
+        dt_ms = (float(safe[-1][0]) - t_last) * 1e3
+        # 200 ms stated; the allowance above it is this VM's scheduling stalls.
+        assert 195 < dt_ms < 200 + 150, dt_ms
+    finally:
+        link.close()
+
+
+def test_firmware_refuses_telemetry_the_link_cannot_carry(firmware):
+    link = SerialLink(firmware.port, 2_000_000)
+    try:
+        with pytest.raises(Exception, match="bad value"):
+            link.request(sp.START, (sp.MODE_LOOP, 1, 200, 8000.0, 0))
+        link.request(sp.START, (sp.MODE_LOOP, 2, 200, 8000.0, 4000))  # decimated: fits
+    finally:
+        link.close()
+
+
+class CorruptingProxy:
+    """A second pty between firmware and driver that corrupts every n-th byte chunk the
+    firmware sends and drops others: loss and corruption on the firmware -> host path."""
+
+    def __init__(self, upstream: str, every: int = 97) -> None:
+        import pty
+        import tty
+
+        self.master, slave = pty.openpty()
+        tty.setraw(slave)
+        self.port = os.ttyname(slave)
+        self._slave = slave
+        self.up = os.open(upstream, os.O_RDWR | os.O_NOCTTY)
+        tty.setraw(self.up)
+        self.every, self.n, self.corrupted = every, 0, 0
+        self.running = True
+        self.threads = [threading.Thread(target=self._pump, args=(self.up, self.master, True),
+                                         daemon=True),
+                        threading.Thread(target=self._pump, args=(self.master, self.up, False),
+                                         daemon=True)]
+        for th in self.threads:
+            th.start()
+
+    def _pump(self, src: int, dst: int, corrupt: bool) -> None:
+        import select
+
+        while self.running:
+            r, _, _ = select.select([src], [], [], 0.05)
+            if not r:
+                continue
+            try:
+                data = bytearray(os.read(src, 512))
+            except OSError:
+                continue
+            if corrupt:
+                self.n += 1
+                if self.n % self.every == 0 and len(data) > 4:
+                    data[len(data) // 2] ^= 0x5A
+                    self.corrupted += 1
+            view = memoryview(bytes(data))
+            while view:
+                view = view[os.write(dst, view):]
+
+    def close(self) -> None:
+        self.running = False
+        for th in self.threads:
+            th.join(timeout=1)
+        for fd in (self.master, self._slave, self.up):
+            os.close(fd)
+
+
+def test_corrupted_telemetry_is_counted_and_the_stream_resynchronizes(firmware, tmp_path):
+    proxy = CorruptingProxy(firmware.port)
+    try:
+        rc, summary, tab = _run(["--device", "serial", "--port", proxy.port, "--duration",
+                                 "3"], tmp_path)
+    finally:
+        proxy.close()
+    assert proxy.corrupted > 5
+    d = summary["device_details"]
+    assert rc == 0 and d["firmware_stop_reason"] == "done"
+    assert d["frames_rejected"] >= 1 and d["telemetry_samples_lost"] > 0
+    # every corrupted chunk costs at most the two frames it touches (8 records each)
+    assert d["telemetry_samples_lost"] <= proxy.corrupted * 2 * 8
+    # and everything else arrived: the recording resumed after each bad frame
+    assert len(tab) + d["telemetry_samples_lost"] == 12000
+    t = tab[:, COL["t_s"]]
+    assert np.all(np.diff(t) > 0) and t[-1] > 2.99
+
+
+def test_daq_mode_rate_is_measured_and_enforced(firmware, tmp_path, capsys):
+    dev = SerialDevice(firmware.port, mode="daq")
+    dev.open(1.0)
+    limit = dev.details["daq_max_rate_hz"]
+    dev.close()
+    assert 0 < limit <= 2000
+    rc, _, _ = _run(["--device", "serial", "--port", firmware.port, "--serial-mode", "daq",
+                     "--rate-hz", "4000", "--duration", "1"], tmp_path)
+    assert rc == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "error" in ln]
+    assert len(err) == 1 and "exceeds this link's measured maximum" in err[0]
+    rate = max(20.0, math.floor(limit / 4))
+    rc, summary, tab = _run(["--device", "serial", "--port", firmware.port, "--serial-mode",
+                             "daq", "--rate-hz", str(rate), "--duration", "1"], tmp_path)
+    assert rc == 0, summary
+    assert len(tab) == round(rate)
+    # the host's u reaches the DAC: u_dac recorded by the loop is the quantized write
+    assert np.all(np.abs(tab[:, COL["u_dac_v"]]) <= 10.0)
+
+
+def test_missing_port_is_a_one_line_error(tmp_path, capsys):
+    rc, _, _ = _run(["--device", "serial", "--duration", "1"], tmp_path)
+    assert rc == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "error" in ln]
+    assert len(err) == 1 and "needs a port" in err[0]
