@@ -128,6 +128,7 @@ class FakeBench:
         self.u_seen: list[float] = []  # the DAC value over each clock period (HWTSP)
         self.tick = -1  # AI sample clock edges so far (HWTSP)
         self.waits = 0
+        self.wait_stamps: list[float] | None = None  # perf_counter at each wait, if a list
         self.y_sample = 0.0
         self._wall0: float | None = None
         self.module = self._make_module()
@@ -276,6 +277,8 @@ class FakeDaqmxLib:
         task = self._task(handle)
         k = b.waits
         b.waits += 1
+        if b.wait_stamps is not None:
+            b.wait_stamps.append(time.perf_counter())
         b._enter("wait", task.name if task else None, periodic=True)
         if task is None or not task.running or task.timing is None:
             return DAQmxErrors.INVALID_TASK.value
