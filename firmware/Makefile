@@ -26,7 +26,10 @@ ARM_LDFLAGS := $(ARM_ARCH) -Wl,--gc-sections --specs=nano.specs --specs=nosys.sp
 all: host target
 
 host: $(B)/host/libvdpcore_f.so $(B)/host/libvdpcore_d.so $(B)/host/selftest \
-      $(B)/host/vdp_fw
+      $(B)/host/vdp_fw $(B)/host/libvdpproto.so
+
+$(B)/host/libvdpproto.so: $(PROTO) protocol/proto_shim.c protocol/vdp_protocol.h | $(B)/host
+	$(CC) $(HOST_CFLAGS) -shared -o $@ $(PROTO) protocol/proto_shim.c
 
 $(B)/host/libvdpcore_f.so: $(CORE) core/core_shim.c core/vdp_core.h | $(B)/host
 	$(CC) $(HOST_CFLAGS) -shared -o $@ $(CORE) core/core_shim.c -lm

@@ -154,3 +154,60 @@ def test_overlong_garbage_is_discarded_until_the_next_delimiter():
     assert dec.feed(b"\x01" * (sp.MAX_WIRE + 50)) == []
     assert dec.overflows == 1
     assert dec.feed(b"\x00" + good) == [sp.Frame(sp.STOP, 3, b"")]
+
+
+# ---- differential fuzzing: the C decoder against the Python one -------------------
+
+@pytest.fixture(scope="module")
+def c_decoder():
+    import ctypes
+
+    from tests.test_firmware_build import host_artifact
+
+    lib = ctypes.CDLL(str(host_artifact("libvdpproto.so")))
+    lib.shim_decode.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p,
+                                ctypes.c_size_t, ctypes.c_uint32 * 6]
+
+    def decode(data: bytes) -> tuple[list[sp.Frame], list[int]]:
+        out = ctypes.create_string_buffer(len(data) + 64)
+        counters = (ctypes.c_uint32 * 6)()
+        n = lib.shim_decode(data, len(data), out, len(out), counters)
+        assert n >= 0
+        frames, o, raw = [], 0, out.raw
+        for _ in range(n):
+            length = int.from_bytes(raw[o + 3:o + 5], "little")
+            frames.append(sp.Frame(raw[o], int.from_bytes(raw[o + 1:o + 3], "little"),
+                                   raw[o + 5:o + 5 + length]))
+            o += 5 + length
+        return frames, list(counters)
+
+    return decode
+
+
+def _mangle(wires: list[bytes], data) -> bytes:
+    stream = bytearray(b"".join(wires))
+    for _ in range(data.draw(st.integers(0, 6))):
+        if not stream:
+            break
+        pos = data.draw(st.integers(0, len(stream) - 1))
+        op = data.draw(st.sampled_from(["flip", "drop", "insert"]))
+        if op == "flip":
+            stream[pos] ^= 1 << data.draw(st.integers(0, 7))
+        elif op == "drop":
+            del stream[pos]
+        else:
+            stream.insert(pos, data.draw(st.integers(0, 255)))
+    return bytes(stream)
+
+
+@FUZZ
+@given(frames_st, st.binary(max_size=300), st.data())
+def test_c_and_python_decoders_agree_on_mangled_streams(c_decoder, frames, garbage, data):
+    stream = garbage + _mangle(_wire(frames), data)
+    py = sp.FrameDecoder()
+    py_frames = py.feed(stream)
+    c_frames, c_counts = c_decoder(stream)
+    assert c_frames == py_frames
+    assert c_counts == [py.frames_ok, py.bad_cobs, py.bad_crc, py.bad_version,
+                        py.bad_length, py.overflows]
+    assert set(c_frames) <= {sp.Frame(t, s, p) for t, s, p in frames}
