@@ -45,7 +45,7 @@ class ServiceOptions:
     curve_dir: str | None = None
     ready_timeout_s: float = 30.0
     end_timeout_s: float = 30.0
-    hwm_blocks: int = 200
+    hwm_blocks: int = 100
     extra: dict = field(default_factory=dict)
 
 
@@ -152,7 +152,8 @@ class LoopService:
         if self.run_dir is not None:
             (self.run_dir / "endpoints.json").write_text(json.dumps(
                 {"commands": self.command_endpoint, "telemetry": self.public_telemetry,
-                 "pid": os.getpid()}, indent=2) + "\n")
+                 "pid": os.getpid(), "pids": {n: p.pid for n, p in self.procs.items()}},
+                indent=2) + "\n")
 
     @property
     def public_telemetry(self) -> str:

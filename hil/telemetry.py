@@ -31,11 +31,11 @@ from hil.samples import COLUMNS, N_COLS, NAMES
 
 SCHEMA_ID = zlib.crc32(",".join(NAMES).encode())
 READY_PREFIX = b"\xffready:"
-# 200 blocks = 2 s at 10 ms blocks; with SNDBUF/RCVBUF capped below, a consumer that
-# stalls for longer than ~2 s loses blocks (and says so) instead of the publisher buffering
+# 100 blocks = 1 s at 10 ms blocks; with SNDBUF/RCVBUF capped below, a consumer that
+# stalls for longer than ~1.5 s loses blocks (and says so) instead of the publisher buffering
 # without bound.
-DEFAULT_HWM_BLOCKS = 200
-SOCKET_BUF_BYTES = 256 * 1024
+DEFAULT_HWM_BLOCKS = 100
+SOCKET_BUF_BYTES = 128 * 1024
 
 
 def encode_hello(rate_hz: float, n_planned: int, run: str) -> bytes:
