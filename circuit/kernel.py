@@ -20,6 +20,10 @@ from numba import njit
 from circuit.elements import LAW_PRODUCT_TANH, LAW_SAT, LAW_TANH_GM
 
 NEWTON_TOL_V = 1e-10  # stop once a Newton correction is below this (quadratic: next ~1e-20)
+# A first correction below this is accepted at once: Newton's error after it is
+# ~ (curvature) x (correction)^2 <= 0.1 /V x (1e-6 V)^2 = 1e-13 V (the product term has
+# curvature k = 0.1 /V; tanh stages run at |arg| << 1, the clamps are linear inside).
+NEWTON_ACCEPT_FIRST_V = 1e-6
 NEWTON_MAX_IT = 30
 
 
@@ -125,7 +129,7 @@ def newton_controls(Cf, ftype, fpar, fctrl, c0, c, f, d, J, r):
                 big = abs(r[i])
         if not math.isfinite(big):
             return -1
-        if big < NEWTON_TOL_V:
+        if big < NEWTON_TOL_V or (it == 0 and big < NEWTON_ACCEPT_FIRST_V):
             eval_laws(ftype, fpar, fctrl, c, f, d)
             return it + 1
     return -1
