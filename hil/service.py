@@ -45,7 +45,10 @@ class ServiceOptions:
     curve_dir: str | None = None
     ready_timeout_s: float = 30.0
     end_timeout_s: float = 30.0
-    hwm_blocks: int = 100
+    send_every_s: float = 0.05  # telemetry message period (blocks are batched to it)
+    # What the publisher queues per consumer before it drops (plus ~1 s in the capped
+    # kernel socket buffers): a consumer stalled longer loses data, visibly.
+    queue_s: float = 1.0
     extra: dict = field(default_factory=dict)
 
 
@@ -89,6 +92,11 @@ class LoopService:
         self.pub = self.control = self.gateway = None
         self.command_endpoint = self.telemetry_endpoint = None
         self._blocks = 0
+        self.on_block_s = 0.0  # time the loop's thread spent in on_block (commands, hello)
+        self.on_block_cpu_s = 0.0
+        paced = getattr(pacer, "mode", "lockstep") != "lockstep"  # as experiment.run sizes blocks
+        block_s = max(1, round(cfg.rate_hz * 0.01)) / cfg.rate_hz if paced else 1.0
+        self._poll_every = max(1, round(opts.send_every_s / block_s))
 
     # -- start ----------------------------------------------------------------------------
     def start(self) -> None:
@@ -101,12 +109,14 @@ class LoopService:
         o = self.opts
         curve.check_bind(o.host, o.curve_dir, "command/telemetry")
         self.ctx = zmq.Context()
+        self._hwm = max(2, round(o.queue_s / o.send_every_s))
         proxied = bool(o.curve_dir)  # CURVE lives in the gateway, never in the loop process
         if proxied:
-            self.pub = Publisher(self.ctx, "127.0.0.1", 0, hwm_blocks=o.hwm_blocks,
+            self.pub = Publisher(self.ctx, "127.0.0.1", 0, hwm_blocks=self._hwm,
                                  overruns_of=self.pacer)
         else:
             self.pub = self._bind_publisher()
+        self.pub.batch_rows = max(1, round(o.send_every_s * self.cfg.rate_hz))
         if self.config_path is None:
             import tempfile
 
@@ -167,13 +177,13 @@ class LoopService:
         o = self.opts
         port = DEFAULT_TELEMETRY_PORT if o.telemetry_port is None else o.telemetry_port
         try:
-            return Publisher(self.ctx, o.host, port, hwm_blocks=o.hwm_blocks,
+            return Publisher(self.ctx, o.host, port, hwm_blocks=self._hwm,
                              overruns_of=self.pacer)
         except zmq.ZMQError as exc:
             if o.telemetry_port is not None:
                 raise HilError(f"cannot bind telemetry to {o.host}:{port}: {exc}") from None
             self.notes.append(f"telemetry port {port} busy: took a free one")
-            return Publisher(self.ctx, o.host, 0, hwm_blocks=o.hwm_blocks,
+            return Publisher(self.ctx, o.host, 0, hwm_blocks=self._hwm,
                              overruns_of=self.pacer)
 
     def _start_gateway(self, proxied: bool) -> None:
@@ -220,12 +230,19 @@ class LoopService:
         return out
 
     def on_block(self, k: int):
+        """Commands are polled every send_every_s (50 ms), not every block: each poll of a
+        zmq socket processes its mailbox, 10-40 us of the loop's time on a busy machine."""
         self._blocks += 1
-        if self._blocks % 100 == 0:  # for consumers that attach late (hil dashboard)
+        if self._blocks % self._poll_every:
+            return None
+        t0 = time.perf_counter()
+        c0 = time.thread_time()
+        if self._blocks % (20 * self._poll_every) == 0:  # for late joiners (hil dashboard)
             self.pub.hello(self.hello)
-        if self.control is not None:
-            return self.control.poll(k)
-        return None
+        new_w = self.control.poll(k) if self.control is not None else None
+        self.on_block_cpu_s += time.thread_time() - c0
+        self.on_block_s += time.perf_counter() - t0
+        return new_w
 
     def consumer_pid(self, name: str) -> int:
         return self.procs[name].pid
@@ -241,7 +258,13 @@ class LoopService:
             if all(self.procs[n].poll() is not None or self._reported(n) for n in consumers):
                 break
             time.sleep(0.2)
-        out: dict = {"telemetry": {**self.pub.stats(), "public_endpoint": self.public_telemetry},
+        n = max(outcome.n_samples, 1)
+        in_loop_s = self.pub.push_s + self.on_block_s
+        cpu_s = self.pub.push_cpu_s + self.on_block_cpu_s
+        out: dict = {"telemetry": {**self.pub.stats(), "public_endpoint": self.public_telemetry,
+                                   "on_block_ms_total": round(self.on_block_s * 1e3, 3),
+                                   "loop_thread_us_per_sample": round(in_loop_s / n * 1e6, 4),
+                                   "loop_thread_cpu_us_per_sample": round(cpu_s / n * 1e6, 4)},
                      "consumers": {}}
         for n in consumers:
             p = self.procs[n]

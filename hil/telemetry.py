@@ -1,7 +1,8 @@
 """Telemetry out of the loop: a block codec and a publisher that never waits.
 
-One msgpack message per block (every 10 ms in paced mode), never one per sample: a zmq
-send costs 20-25 us when paced, so one per block is ~0.5 us per sample at 4 kHz. The
+One msgpack message per batch of blocks (50 ms of samples by default in paced runs), never
+one per sample: a send wakes libzmq's I/O thread, and inside a spinning paced loop on a
+busy 2-vCPU machine that costs 350-450 us of the loop's wall time per send. The
 publisher is an XPUB socket: it drops at the high-water mark like a PUB (the loop never
 waits on a consumer, a slow consumer sees sequence gaps), and it also receives its
 subscribers' subscriptions, which is how the loop knows, before it starts, that its
@@ -31,9 +32,9 @@ from hil.samples import COLUMNS, N_COLS, NAMES
 
 SCHEMA_ID = zlib.crc32(",".join(NAMES).encode())
 READY_PREFIX = b"\xffready:"
-# 100 blocks = 1 s at 10 ms blocks; with SNDBUF/RCVBUF capped below, a consumer that
-# stalls for longer than ~1.5 s loses blocks (and says so) instead of the publisher buffering
-# without bound.
+# Messages queued per consumer (the service sets it to 1 s of its batches); with SNDBUF/RCVBUF
+# capped below, a consumer stalled for longer than ~2 s loses blocks (and says so) instead
+# of the publisher buffering without bound.
 DEFAULT_HWM_BLOCKS = 100
 SOCKET_BUF_BYTES = 128 * 1024
 
@@ -118,7 +119,8 @@ class Publisher:
     """A BlockSink that publishes each block; never blocks, counts what it could not send."""
 
     def __init__(self, ctx: zmq.Context, host: str = "127.0.0.1", port: int = 0, *,
-                 hwm_blocks: int = DEFAULT_HWM_BLOCKS, overruns_of=None) -> None:
+                 hwm_blocks: int = DEFAULT_HWM_BLOCKS, overruns_of=None,
+                 batch_rows: int = 1) -> None:
         s = ctx.socket(zmq.XPUB)
         s.setsockopt(zmq.XPUB_VERBOSE, 1)
         s.setsockopt(zmq.SNDHWM, hwm_blocks)
@@ -130,9 +132,17 @@ class Publisher:
         self.sent = 0
         self.refused = 0  # sends that raised Again (XPUB drops silently; kept for safety)
         self.push_s = 0.0  # time spent in push(): the telemetry's own cost to the loop
+        self.push_cpu_s = 0.0  # of it, CPU time of the sends (no preemption)
         self.overruns_of = overruns_of  # object with .overruns (the pacer), or None
         self.subscribers: set[bytes] = set()
         self._events = s.getsockopt
+        # Blocks are sent in messages of >= batch_rows rows: each send wakes libzmq's I/O
+        # thread, which on a busy machine preempts the spinning loop thread (measured:
+        # 350-450 us per send inside a paced loop vs 60 us CPU), so fewer sends cost less.
+        self.batch_rows = batch_rows
+        self._pending: list[np.ndarray] = []
+        self._pending_rows = 0
+        self._first = 0
 
     # -- before the run -------------------------------------------------------------------
     def wait_ready(self, tokens: set[str], hello: bytes, timeout_s: float,
@@ -161,12 +171,29 @@ class Publisher:
     # -- in the loop ----------------------------------------------------------------------
     def push(self, block: np.ndarray, first_index: int) -> None:
         t0 = time.perf_counter()
-        ovr = self.overruns_of.overruns if self.overruns_of is not None else 0
-        self._send(encode_block(self.seq, first_index, block, ovr))
-        self.seq += 1
+        if not self._pending:
+            self._first = first_index
+        self._pending.append(block)
+        self._pending_rows += len(block)
+        if self._pending_rows >= self.batch_rows:
+            c0 = time.thread_time()
+            self.flush()
+            self.push_cpu_s += time.thread_time() - c0
         self.push_s += time.perf_counter() - t0
 
+    def flush(self) -> None:
+        """Send the pending blocks as one message."""
+        if not self._pending:
+            return
+        p = self._pending
+        block = p[0] if len(p) == 1 else np.concatenate(p)
+        self._pending, self._pending_rows = [], 0
+        ovr = self.overruns_of.overruns if self.overruns_of is not None else 0
+        self._send(encode_block(self.seq, self._first, block, ovr))
+        self.seq += 1
+
     def event(self, t_s: float, text: str, level: str = "INFO") -> None:
+        self.flush()
         self._send(msgpack.packb({"k": "event", "seq": self.seq, "t": t_s, "level": level,
                                   "text": text}))
         self.seq += 1
@@ -184,6 +211,7 @@ class Publisher:
     # -- after the run --------------------------------------------------------------------
     def end_message(self, n: int, reason: str, fault: str | None, overruns: int) -> bytes:
         """The end-of-run message; its seq is fixed so that re-sending it is idempotent."""
+        self.flush()
         return msgpack.packb({"k": "end", "seq": self.seq, "n": n, "reason": reason,
                               "fault": fault, "ovr": overruns})
 

@@ -36,10 +36,10 @@ def test_stalled_consumer_does_not_move_the_loop(tmp_path):
     base = _run(tmp_path / "base", stall=False)
     stalled = _run(tmp_path / "stall", stall=True)
     rec = stalled["consumers"]["recorder"]
-    # 5 s of blocks is 500 messages; the publisher's queue (100) and the capped socket
-    # buffers hold about 2 s of them (measured), so at least 1 s worth must be lost.
-    assert rec["gaps"] >= 1 and rec["lost_messages"] >= 100, rec
-    assert stalled["recording"]["rows_filled_from_loop"] >= 100 * 40
+    # 5 s of samples; the publisher's queue (1 s) and the capped socket buffers (~1 s)
+    # hold about 2 s of them, so at least 1 s (4000 samples) must be lost.
+    assert rec["gaps"] >= 1 and rec["lost_samples"] >= 4000, rec
+    assert stalled["recording"]["rows_filled_from_loop"] == rec["lost_samples"]
     assert base["consumers"]["recorder"]["gaps"] == 0
     b, s = base["timing"], stalled["timing"]
     # A publisher that waited on the stalled consumer would stall the loop for ~5 s; this
