@@ -80,4 +80,4 @@ def test_qemu_selftest_exit_code_is_the_verdict():
          "enable=on,target=native", "-kernel", str(BUILD / "qemu" / "selftest.elf")],
         capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "checks passed" in r.stdout
+    assert "checks passed" in r.stdout + r.stderr  # semihosting console: QEMU's stderr
