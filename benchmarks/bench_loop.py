@@ -105,11 +105,11 @@ def bench(report: Report) -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         cfg = from_dict({"controller": "stsmc", "duration_s": DURATION_S, "rate_hz": RATE_HZ,
-                         "out_dir": tmp})
+                         "out_dir": tmp, "sim": {"circuit": "reduced"}})
         samples = round(DURATION_S * RATE_HZ)
         arch = median_s(lambda: experiment.run(cfg, write=True), repeat=5)
         bare = median_s(lambda: bare_script(samples), repeat=5)
-    report.add("10 s lockstep run, recording included (hil.experiment)", arch, "s")
+    report.add("10 s lockstep run, reduced board, recording included", arch, "s")
     report.add("  speed vs real time", DURATION_S / arch, "x", ">= 50x", DURATION_S / arch >= 50)
     report.add("10 s bare script of the same math", bare, "s")
     report.add("  speed vs real time", DURATION_S / bare, "x")

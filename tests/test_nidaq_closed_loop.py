@@ -79,7 +79,9 @@ def test_nidaq_without_late_periods_matches_sim_sample_for_sample(monkeypatch, r
     common = ["--duration", "1", "--quiet"]
     cfg_ni = cli.config_from_args(cli.build_parser().parse_args(["run", "--device", "nidaq",
                                                                  *common]))
-    cfg_sim = cli.config_from_args(cli.build_parser().parse_args(["run", *common]))
+    # The fake serves the reduced board model: compare with the same model behind sim.
+    cfg_sim = cli.config_from_args(cli.build_parser().parse_args(
+        ["run", "--circuit", "reduced", *common]))
     ni = experiment.run(cfg_ni, write=False)
     sim = experiment.run(cfg_sim, write=False)
     lsb = 20.0 / 65536

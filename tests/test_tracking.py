@@ -85,7 +85,7 @@ def test_disturbance_estimate_converges_to_the_lumped_disturbance():
         "reference": {"kind": "sine", "amplitude_v": 0.5, "omega_rad_s": 3.0},
         "disturbance": {"kind": "sine", "amplitude_v": 1.0, "omega_rad_s": 3.0,
                         "offset_v": 1.0},
-        "sim": {"io_delay_periods": 0.0},
+        "sim": {"io_delay_periods": 0.0, "circuit": "reduced"},  # x2' in closed form
     })
     dev = experiment.make_device(cfg)
     tab = experiment.run(cfg, device=dev, write=False).table
