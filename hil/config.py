@@ -40,7 +40,7 @@ class SignalConfig:
 class SimConfig:
     """The simulated bench: which board model, its parts, and the DAQ around it."""
 
-    circuit: str = "reduced"
+    circuit: str = "full"  # component-level model (circuit/full.py); or "reduced", "ideal"
     parts: str = "typical"
     rail_v: float = 15.0
     x1_0_v: float = 0.5
