@@ -281,11 +281,19 @@ def test_watchdog_resets_a_stalled_firmware(tmp_path):
 def test_a_dead_firmware_is_a_fault_not_a_hang(firmware, tmp_path, capsys):
     """The link dies mid-run (firmware killed): the run ends as a fault, exit 1, with
     what was recorded up to then on disk."""
-    threading.Timer(1.0, firmware.proc.kill).start()
+    def kill_after_start() -> None:
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and not any(
+                e[1] == "start" for e in firmware.event_lines()):
+            time.sleep(0.02)
+        time.sleep(0.5)
+        firmware.proc.kill()
+
+    threading.Thread(target=kill_after_start, daemon=True).start()
     t0 = time.monotonic()
     rc, summary, tab = _run(["--device", "serial", "--port", firmware.port, "--duration",
                              "20"], tmp_path)
-    assert time.monotonic() - t0 < 10
+    assert time.monotonic() - t0 < 15
     assert rc == 1
     assert summary["fault"] and "serial" in summary["fault"]
     assert tab is not None and len(tab) > 0
