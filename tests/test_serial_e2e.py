@@ -235,8 +235,11 @@ def test_corrupted_telemetry_is_counted_and_the_stream_resynchronizes(firmware, 
     d = summary["device_details"]
     assert rc == 0 and d["firmware_stop_reason"] == "done"
     assert d["frames_rejected"] >= 1 and d["telemetry_samples_lost"] > 0
-    # every corrupted chunk costs at most the two frames it touches (8 records each)
-    assert d["telemetry_samples_lost"] <= proxy.corrupted * 2 * 8
+    # every corrupted chunk costs at most the two frames it touches (8 records each);
+    # records the firmware dropped itself (ring full while this process stalled) are
+    # counted by it and are not the link's
+    link_lost = d["telemetry_samples_lost"] - d["firmware_records_dropped"]
+    assert 0 < link_lost <= proxy.corrupted * 2 * 8
     # and everything else arrived: the recording resumed after each bad frame
     assert len(tab) + d["telemetry_samples_lost"] == 12000
     t = tab[:, COL["t_s"]]
