@@ -76,7 +76,8 @@ class IdealPlant(TwoStatePlant):
 
 
 class ReducedBoard(TwoStatePlant):
-    """The board with ideal-gain op-amps plus their offsets and bias currents.
+    """The board with infinite-gain op-amps plus their offsets, input currents and
+    input resistance, and the multipliers' scale and offset errors.
 
     States are the integrator outputs x1 = a2 and x2 = -a1; with `parts` = ideal it
     reduces exactly to x2' = -x1 + eps (1 - b x1^2) x2 + u with eps, b from R7..R10.
@@ -90,7 +91,10 @@ class ReducedBoard(TwoStatePlant):
         r = board.r
         c1, c2 = board.c("C1"), board.c("C2")
         oa, m = p.opamp, p.multiplier
-        vos, ib = oa.offset_voltage_v, oa.inverting_input_current_a
+        vos = oa.offset_voltage_v
+        # Current out of each inverting node: the pin's bias current, plus Vos across
+        # the input resistance (the inputs differ by Vos; the + input is grounded).
+        ib = oa.inverting_input_current_a + vos / oa.input_resistance_ohm
         # A1: a1' = -(1/C1) [sum (V_i - Vn1)/R_i - Ib], with Vn1 = Vos (infinite gain).
         g1, g2, g3 = (1.0 / (r(n) * c1) for n in ("R1", "R2", "R3"))
         d1 = (vos * (1 / r("R1") + 1 / r("R2") + 1 / r("R3")) + ib) / c1

@@ -285,6 +285,3 @@ def _load_plugins() -> None:
             importlib.import_module(mod)
         except ImportError as exc:  # a missing optional part must not break the CLI
             print(f"hil: warning: {mod} unavailable ({exc})", file=sys.stderr)
-
-if __name__ == "__main__":
-    sys.exit(main())

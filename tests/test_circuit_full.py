@@ -43,11 +43,13 @@ def test_reduced_model_difference_is_bounded_and_explained():
     red = trace(ReducedBoard(parts="typical"), U60)
     full = trace(FullBoard(parts="typical"), U60)
     d_typ = rms(full, red)
-    # Stated bound: the reduced model is within 2 mV RMS of the full one (measured 1.1 mV).
+    # Stated bound: the reduced model is within 2 mV RMS of the full one (measured 0.50 mV,
+    # all of it the finite gain of circuit.md's estimate).
     assert 0.2e-3 < d_typ < 2e-3
-    # Cause: finite open-loop gain and input resistance (with the offset voltage across
-    # it). Making only those ideal in the full model removes the difference.
-    ideal_dc = _idealized("typical", open_loop_gain=1e9, gbw_hz=1e9, input_resistance_ohm=1e15)
+    # Cause: finite open-loop gain (and its pole); the reduced model has the offsets, the
+    # input currents and the input resistance. Making only the gain ideal in the full
+    # model removes the difference.
+    ideal_dc = _idealized("typical", open_loop_gain=1e9, gbw_hz=1e9)
     d_rest = rms(trace(FullBoard(parts=ideal_dc), U60), red)
     assert d_rest < 0.05e-3
     # Finite gain alone (no DC errors): about 0.5 mV RMS (circuit.md).

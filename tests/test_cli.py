@@ -7,7 +7,7 @@ import pytest
 
 
 def hil(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "hil.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "hil", *args], capture_output=True,
                           text=True, cwd=cwd, timeout=120)
 
 

@@ -102,7 +102,7 @@ def test_fault_in_the_cli_is_one_line_and_exit_1(tmp_path, monkeypatch, capsys):
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_signal_stops_a_paced_run_safely(tmp_path, sig):
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hil.cli", "run", "--realtime", "--duration", "60",
+        [sys.executable, "-m", "hil", "run", "--realtime", "--duration", "60",
          "--out", str(tmp_path), "--quiet"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 30
