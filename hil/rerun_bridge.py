@@ -255,6 +255,9 @@ def bridge(endpoint: str, *, save: str | None = None, viewer: str = "none",
             write_json(Path(report), out)
         print("hil: run ended; the rerun gRPC server stays up until this bridge is stopped",
               file=sys.stderr, flush=True)
+        null = os.open(os.devnull, os.O_WRONLY)  # let go of the terminal/pipe of `hil run`
+        os.dup2(null, 1)
+        os.dup2(null, 2)
         while stop["why"] is None:
             time.sleep(0.2)
     rec.disconnect()  # finishes the file (footer)

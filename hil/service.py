@@ -198,7 +198,7 @@ class LoopService:
                 tport = DEFAULT_TELEMETRY_PORT if o.telemetry_port is None else o.telemetry_port
                 args += ["--curve-dir", o.curve_dir, "--telemetry-from", self.pub.endpoint,
                          "--telemetry-host", o.host, "--telemetry-port", str(tport)]
-            proc = subprocess.Popen(args, stdout=subprocess.PIPE)
+            proc = subprocess.Popen(args, stdout=subprocess.PIPE, start_new_session=True)
             line = _line_with_timeout(proc, 30.0)
             if line.startswith("CMD "):
                 parts = line.split()
@@ -220,7 +220,9 @@ class LoopService:
         self.reports[name] = report
         cmd = [sys.executable, "-m", *args, "--connect", self.pub.endpoint, "--token", name,
                "--report", str(report), "--parent-pid", str(os.getpid())]
-        self.procs[name] = subprocess.Popen(cmd)
+        # Own session: a Ctrl-C at the terminal stops the loop, which then ends its
+        # consumers cleanly (end message), instead of killing them first.
+        self.procs[name] = subprocess.Popen(cmd, start_new_session=True)
 
     # -- at block boundaries (in the loop's thread) ----------------------------------------
     def sinks(self) -> list:
