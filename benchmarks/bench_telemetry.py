@@ -50,7 +50,7 @@ def _lockstep_per_sample_s(telemetry: bool, n: int, tmp: Path) -> tuple[float, f
     ctx = pub = ctl = proc = None
     if telemetry:
         ctx = zmq.Context()
-        pub = Publisher(ctx, hwm_blocks=100000)
+        pub = Publisher(ctx, hwm_blocks=100000, batch_rows=400)  # 0.1 s, as in paced runs
         ctl = LoopControl(ctx, law, cfg.period_s, StopFlag(), publisher=pub)
         proc, _ = _consumer(pub.endpoint, tmp, "bench")
         pub.wait_ready({"bench"}, encode_hello(RATE_HZ, n, "bench"), 30.0)
@@ -165,15 +165,18 @@ def bench(report: Report) -> None:
         tmp = Path(d)
         s = _paced_run(tmp, True)
         per = s["telemetry"]["loop_thread_us_per_sample"]
-        report.add("paced 5 s run: loop-thread time in telemetry + commands", per, "us/sample",
-                   "<= 2 us", per <= 2.0)
+        report.add("paced 5 s run: loop-thread wall time in telemetry + commands", per,
+                   "us/sample", "<= 2 us", per <= 2.0)
+        report.add("  of which CPU time (no preemption)",
+                   s["telemetry"]["loop_thread_cpu_us_per_sample"], "us/sample")
         base = _paced_run(tmp, False)
         for name, x in (("without telemetry", base), ("with telemetry + recorder", s)):
             t = x["timing"]
             report.add(f"  paced run {name}: overruns", t["overruns"], "periods")
             report.add(f"  paced run {name}: lateness p99", t["lateness_us"]["p99_us"], "us")
         paced = _paced_push_us(tmp)
-        report.add("Publisher.push alone, one 40-row block per 10 ms (mean)", paced, "us/sample")
+        report.add("Publisher.push alone, one 40-row message per 10 ms (mean)", paced,
+                   "us/sample")
         n = 40000
         b = _lockstep_per_sample_s(False, n, tmp)[0]
         t, push = _lockstep_per_sample_s(True, n, tmp)

@@ -45,7 +45,8 @@ class ServiceOptions:
     curve_dir: str | None = None
     ready_timeout_s: float = 30.0
     end_timeout_s: float = 30.0
-    send_every_s: float = 0.05  # telemetry message period (blocks are batched to it)
+    send_every_s: float = 0.1  # telemetry message period (blocks are batched to it)
+    poll_every_s: float = 0.05  # command poll period (at block boundaries)
     # What the publisher queues per consumer before it drops (plus ~1 s in the capped
     # kernel socket buffers): a consumer stalled longer loses data, visibly.
     queue_s: float = 1.0
@@ -96,7 +97,7 @@ class LoopService:
         self.on_block_cpu_s = 0.0
         paced = getattr(pacer, "mode", "lockstep") != "lockstep"  # as experiment.run sizes blocks
         block_s = max(1, round(cfg.rate_hz * 0.01)) / cfg.rate_hz if paced else 1.0
-        self._poll_every = max(1, round(opts.send_every_s / block_s))
+        self._poll_every = max(1, round(opts.poll_every_s / block_s))
 
     # -- start ----------------------------------------------------------------------------
     def start(self) -> None:
@@ -109,6 +110,10 @@ class LoopService:
         o = self.opts
         curve.check_bind(o.host, o.curve_dir, "command/telemetry")
         self.ctx = zmq.Context()
+        cpu = self.cfg.pacing.cpu
+        if cpu is not None:  # keep libzmq's I/O thread off the loop's CPU
+            for other in sorted(os.sched_getaffinity(0) - {cpu}):
+                self.ctx.set(zmq.THREAD_AFFINITY_CPU_ADD, other)
         self._hwm = max(2, round(o.queue_s / o.send_every_s))
         proxied = bool(o.curve_dir)  # CURVE lives in the gateway, never in the loop process
         if proxied:
@@ -232,7 +237,7 @@ class LoopService:
         return out
 
     def on_block(self, k: int):
-        """Commands are polled every send_every_s (50 ms), not every block: each poll of a
+        """Commands are polled every poll_every_s (50 ms), not every block: each poll of a
         zmq socket processes its mailbox, 10-40 us of the loop's time on a busy machine."""
         self._blocks += 1
         if self._blocks % self._poll_every:

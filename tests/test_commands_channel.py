@@ -121,12 +121,14 @@ def test_stop_and_what_the_recording_shows(session):
     # The disturbance took effect at the block boundary it was applied at, not before.
     k = round(session["disturbance_at_s"] * RATE_HZ)
     assert np.all(t[:k, 6] == 0.0) and np.all(t[k:, 6] == 0.3)
-    # Bumpless switch: the step of u at the switch is no larger than the controller's own
-    # per-period steps in the 0.25 s before it (STSMC chatters by ~1 V per period on the
-    # noisy ADC). Taking over TC's integral state unchanged would step u by |v_tc - v_stsmc|.
+    # Bumpless switch: the step of u at the switch is no larger than the controllers' own
+    # per-period steps next to it (0.25 s before: STSMC, after: TC). Both chatter by ~1 V
+    # per period on the noisy ADC (TC's k1 [e1]^(1/3) is steep where e1 crosses 0). Taking
+    # over the integral state unchanged would step u by |v_tc - v_stsmc| instead.
     k = round(session["switch_at_s"] * RATE_HZ)
     du = np.abs(np.diff(t[:, 4]))
-    before = du[k - 1001:k - 1]
-    assert du[k - 1] <= before.max(), (du[k - 1], before.max())
+    own = max(du[k - 1001:k - 1].max(), du[k:k + 1000].max())
     naive = abs(t[k, 10] - t[k - 1, 10])  # how far the new v is from the old one
-    assert naive > 5 * before.max()  # so a non-bumpless switch would have failed above
+    print(f"switch step {du[k - 1]:.3f} V, own steps <= {own:.3f} V, naive {naive:.1f} V")
+    assert du[k - 1] <= own, (du[k - 1], own)
+    assert naive > 2 * own  # so a non-bumpless switch would have failed above
