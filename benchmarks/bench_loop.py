@@ -8,6 +8,7 @@ run at 4 kHz on the board model, recording included, >= 50x faster than real tim
 from __future__ import annotations
 
 import math
+import statistics
 import tempfile
 
 import numpy as np
@@ -107,8 +108,11 @@ def bench(report: Report) -> None:
         cfg = from_dict({"controller": "stsmc", "duration_s": DURATION_S, "rate_hz": RATE_HZ,
                          "out_dir": tmp, "sim": {"circuit": "reduced"}})
         samples = round(DURATION_S * RATE_HZ)
-        arch = median_s(lambda: experiment.run(cfg, write=True), repeat=5)
-        bare = median_s(lambda: bare_script(samples), repeat=5)
+        archs, bares = [], []
+        for _ in range(7):  # interleaved, so that load on the machine hits both alike
+            archs.append(median_s(lambda: experiment.run(cfg, write=True), repeat=1))
+            bares.append(median_s(lambda: bare_script(samples), repeat=1))
+        arch, bare = statistics.median(archs), statistics.median(bares)
     report.add("10 s lockstep run, reduced board, recording included", arch, "s")
     report.add("  speed vs real time", DURATION_S / arch, "x", ">= 50x", DURATION_S / arch >= 50)
     report.add("10 s bare script of the same math", bare, "s")

@@ -18,8 +18,8 @@ class ControlLaw:
     """y -> u for one period; keeps the last intermediate values for the recording."""
 
     __slots__ = (
-        "controller", "e1", "eps", "observer", "reference", "u_cmd", "u_max_v", "u_min_v",
-        "yd", "yd1",
+        "_ref", "_reference", "controller", "e1", "eps", "observer", "u_cmd", "u_max_v",
+        "u_min_v", "yd", "yd1",
     )
 
     def __init__(
@@ -33,13 +33,23 @@ class ControlLaw:
         self.u_min_v, self.u_max_v = u_range_v
         self.u_cmd = self.e1 = self.yd = self.yd1 = 0.0
 
+    @property
+    def reference(self) -> Signal:
+        return self._reference
+
+    @reference.setter
+    def reference(self, signal: Signal) -> None:
+        # Keep the bound __call__: CPython specializes a bound-method call, not the
+        # call of an instance (3x cheaper per period).
+        self._reference, self._ref = signal, signal.__call__
+
     def step(self, t_s: float, y: float) -> float:
         """u for the sample y taken at t_s, clipped to the DAC range; advances the states.
 
         The observer is fed the clipped u, the input the plant really gets (besides w).
         """
         obs = self.observer
-        yd, yd1, yd2 = self.reference(t_s)
+        yd, yd1, yd2 = self._ref(t_s)
         x2 = obs.x2
         eh1 = y - obs.x1
         c13 = obs.k2 * _cbrt(eh1)
@@ -58,7 +68,7 @@ class ControlLaw:
     def shared_terms(self, t_s: float, y: float) -> tuple[float, float, float, float]:
         """(base, e1, e2_bar, c13) at (t_s, y) without changing any state."""
         obs = self.observer
-        yd, yd1, yd2 = self.reference(t_s)
+        yd, yd1, yd2 = self._ref(t_s)
         c13 = obs.k2 * _cbrt(y - obs.x1)
         base = yd2 + y - self.eps * obs.x2 * (1.0 - y * y) - obs.x3 - c13
         return base, y - yd, obs.x2 - yd1, c13

@@ -67,7 +67,8 @@ def run_loop(
     stop = stop or StopFlag()
     h = period_s
     truth = getattr(device, "true_state", None)
-    dist = None if disturbance is None or isinstance(disturbance, Zero) else disturbance
+    # Bound __call__ (CPython specializes it; an instance call is not).
+    dist = None if disturbance is None or isinstance(disturbance, Zero) else disturbance.__call__
     read, write, wait = device.read_y_v, device.write_u_v, pacer.wait
     perf = time.perf_counter
     width = block_rows * N_COLS
@@ -122,7 +123,7 @@ def run_loop(
                     new_w = on_block(k)  # may swap law parameters; returns a new w or None
                     obs, ctl = law.observer, law.controller
                     if new_w is not None:
-                        dist = None if isinstance(new_w, Zero) else new_w
+                        dist = None if isinstance(new_w, Zero) else new_w.__call__
                 if max_overruns is not None and pacer.overruns > max_overruns:
                     reason = f"overrun limit: {pacer.overruns} late periods > {max_overruns}"
                     break
