@@ -27,6 +27,8 @@ EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 OPTION_ADDERS: list[Callable[[argparse.ArgumentParser], None]] = []
 # Move those options into the TOML-shaped config dict: f(args, data).
 CONFIG_ADDERS: list[Callable[[argparse.Namespace, dict], None]] = []
+# Keyword arguments for experiment.run from those options (e.g. service=): f(args) -> dict.
+RUN_KWARGS: list[Callable[[argparse.Namespace], dict]] = []
 # Extra lines for `hil devices` (e.g. attached NI boards): f() -> lines.
 DEVICE_LISTERS: list[Callable[[], list[str]]] = []
 
@@ -160,11 +162,18 @@ def _print_run(summary: dict) -> None:
         print(f"recorded in {summary['run_dir']}")
 
 
+def _run_kwargs(a: argparse.Namespace) -> dict:
+    out: dict = {}
+    for f in RUN_KWARGS:
+        out.update(f(a))
+    return out
+
+
 def cmd_run(a: argparse.Namespace) -> int:
     from hil import experiment
 
     cfg = config_from_args(a)
-    res = experiment.run(cfg, progress=not a.quiet)
+    res = experiment.run(cfg, progress=not a.quiet, **_run_kwargs(a))
     _print_run(res.summary)
     if res.outcome.fault:
         print(f"hil: error: run stopped by a fault ({res.outcome.fault}); u set to 0 V; "
@@ -181,7 +190,7 @@ def cmd_table(a: argparse.Namespace) -> int:
         if c not in CONTROLLERS:
             raise ConfigError(f"unknown controller {c!r} (choose from {', '.join(CONTROLLERS)})")
         cfg = config_from_args(a, controller=c)
-        res = experiment.run(cfg, progress=False)
+        res = experiment.run(cfg, progress=False, **_run_kwargs(a))
         print(f"  {c}: {res.summary['stop_reason']}, recorded in {res.run_dir}", file=sys.stderr)
         rows.append((c, res.summary))
     for line in table_v_lines(rows):

@@ -147,9 +147,10 @@ def run(
 ) -> RunResult:
     """Run one experiment; writes the run folder unless write=False.
 
-    `service` (hil.service.ServiceOptions): telemetry, commands and consumer processes;
-    None = hil.service.options_for (paced runs with a run folder get the streaming
-    recorder and the command channel; lockstep runs get nothing unless asked)."""
+    `service`: telemetry, commands and consumer processes, as hil.service.ServiceOptions
+    or a dict of the fields asked for (see hil.service.options_for; None: paced runs
+    with a run folder get the streaming recorder and the command channel, lockstep runs
+    nothing)."""
     config_mod.validate(cfg)
     ref, dist = signals(cfg)
     dev = device if device is not None else make_device(cfg)
@@ -172,7 +173,7 @@ def run(
 
     from hil import service as service_mod
 
-    svc_opts = service if service is not None else service_mod.options_for(paced, write)
+    svc_opts = service_mod.options_for(paced, write, service)
     svc = None
     if svc_opts is not None:
         if run_dir is not None:  # on disk before the loop starts: a killed run keeps it

@@ -53,14 +53,15 @@ class ServiceOptions:
     extra: dict = field(default_factory=dict)
 
 
-# ServiceOptions fields set by `hil run` options (see hil.telemetry_cli); None = none given.
-REQUESTED: dict | None = None
-
-
-def options_for(paced: bool, write: bool) -> ServiceOptions | None:
-    """Paced runs with a run folder: recorder + commands; lockstep: only if asked."""
-    if REQUESTED is not None:
-        return ServiceOptions(**{"record": paced and write, **REQUESTED})
+def options_for(paced: bool, write: bool, requested: ServiceOptions | dict | None = None,
+                ) -> ServiceOptions | None:
+    """What a run gets: explicit options as given; fields asked for on the command line
+    (a dict, see hil.telemetry_cli) completed with the recorder for paced runs with a
+    run folder; otherwise recorder + commands for those runs, nothing for lockstep."""
+    if isinstance(requested, ServiceOptions):
+        return requested
+    if requested is not None:
+        return ServiceOptions(**{"record": paced and write, **requested})
     if paced and write:
         return ServiceOptions()
     return None

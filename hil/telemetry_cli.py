@@ -32,11 +32,10 @@ def _add_run_options(p: argparse.ArgumentParser) -> None:
                    help="paced runs: write samples at the end instead of streaming them")
 
 
-def _to_service(a: argparse.Namespace, data: dict) -> None:
-    from hil import service
-
+def _to_service(a: argparse.Namespace) -> dict:
+    """experiment.run(service=...) from the options given (none: {})."""
     if getattr(a, "telemetry", None) is None:  # a command without these options
-        return
+        return {}
     req: dict = {}
     if a.rerun or a.rerun_web:
         req["rerun"] = True
@@ -57,7 +56,7 @@ def _to_service(a: argparse.Namespace, data: dict) -> None:
         req["curve_dir"] = a.curve_dir
     if a.no_recorder:
         req["record"] = False
-    service.REQUESTED = req if (req or a.telemetry) else None
+    return {"service": req} if (req or a.telemetry) else {}
 
 
 def _commands(sub: argparse._SubParsersAction) -> None:
@@ -90,5 +89,5 @@ def _cmd_keys(a: argparse.Namespace) -> int:
 
 
 cli.OPTION_ADDERS.append(_add_run_options)
-cli.CONFIG_ADDERS.append(_to_service)
+cli.RUN_KWARGS.append(_to_service)
 cli.EXTRA_COMMANDS.append(_commands)
