@@ -43,7 +43,7 @@ class TwoStatePlant:
     def advance(self, u_v: float, dt_s: float) -> None:
         if dt_s <= 0.0:
             return
-        n = max(1, math.ceil(dt_s / _MAX_STEP_S))
+        n = 1 if dt_s <= _MAX_STEP_S else math.ceil(dt_s / _MAX_STEP_S)
         h = dt_s / n
         hh = 0.5 * h
         g, d, a, b, c, e, k = self.coef

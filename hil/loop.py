@@ -72,32 +72,35 @@ def run_loop(
     read, write, wait = device.read_y_v, device.write_u_v, pacer.wait
     perf = time.perf_counter
     width = block_rows * N_COLS
-    buf = [0.0] * width
+    buf = [0.0] * width  # j, first: plain locals (a closure cell would cost every period)
     j = 0
     first = 0
-    k = 0
     fault: str | None = None
     reason = "completed"
     last_u: float | None = None
 
-    def flush() -> None:
-        nonlocal j, first, buf
+    def flush(j: int, first: int) -> int:
+        """Hand rows buf[:j] to the sinks; returns the new count of flushed rows."""
         if j:
             block = np.array(buf[:j], dtype=np.float64).reshape(-1, N_COLS)
             for sink in sinks:
                 sink.push(block, first)
             first += j // N_COLS
-            j = 0
+        return first
 
+    # No collector pauses inside the loop. What is alive now (modules, the law, the
+    # device) lives for the run: freezing it keeps later collections from walking it
+    # again (a full collection of this heap costs ~20 ms, a tenth of a lockstep run).
     gc_was_enabled = gc.isenabled()
-    gc.disable()  # no collector pauses inside the loop (paced mode also freezes the heap)
+    gc.freeze()
+    gc.disable()
     t_start = perf()
     try:
         device.start()
         pacer.start()
         obs, ctl = law.observer, law.controller
         step = law.step
-        while k < n_samples:
+        for k in range(n_samples):
             late = wait(k)
             t = k * h
             c0 = perf()
@@ -113,14 +116,13 @@ def run_loop(
                 x1t, x2t, (c1 - c0) * 1e6, late * 1e6,
             )
             j += N_COLS
-            k += 1
             if stop.reason is not None:
                 reason = f"stopped ({stop.reason})"
                 break
             if j == width:
-                flush()
+                first, j = flush(j, first), 0
                 if on_block is not None:
-                    new_w = on_block(k)  # may swap law parameters; returns a new w or None
+                    new_w = on_block(k + 1)  # may swap law parameters; returns a new w or None
                     obs, ctl = law.observer, law.controller
                     if new_w is not None:
                         dist = None if isinstance(new_w, Zero) else new_w.__call__
@@ -136,7 +138,8 @@ def run_loop(
         try:
             device.stop()
         finally:
-            flush()
+            first, j = flush(j, first), 0
             if gc_was_enabled:
                 gc.enable()
-    return LoopOutcome(k, reason, fault, pacer.overruns, perf() - t_start, last_u)
+    # `first` counts the rows flushed: every period that completed, none after.
+    return LoopOutcome(first, reason, fault, pacer.overruns, perf() - t_start, last_u)

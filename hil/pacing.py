@@ -96,14 +96,13 @@ class RealtimeReport:
 
 @contextlib.contextmanager
 def realtime_context(*, fifo: bool, priority: int, mlock: bool, cpu: int | None):
-    """Freeze the GC and, when asked and permitted, SCHED_FIFO, mlockall and affinity.
+    """Start from a collected heap (the loop then freezes it and disables the GC) and,
+    when asked and permitted, SCHED_FIFO, mlockall and CPU affinity.
 
     Each refusal is reported, never raised: a bench PC without privileges still runs.
     """
     rep = RealtimeReport()
     gc.collect()
-    gc.freeze()
-    gc.disable()
     rep.gc_frozen = True
     old_policy = None
     old_affinity = None
@@ -133,8 +132,6 @@ def realtime_context(*, fifo: bool, priority: int, mlock: bool, cpu: int | None)
         if old_affinity is not None:
             with contextlib.suppress(OSError):
                 os.sched_setaffinity(0, old_affinity)
-        gc.enable()
-        gc.unfreeze()
 
 
 def _mlockall() -> str:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 
 class Converter:
     """A bipolar converter over +-range_v with `bits` of resolution.
@@ -23,7 +21,9 @@ class Converter:
 
     def convert(self, v: float) -> float:
         """The voltage the converter really produces (or reports) for `v`."""
-        code = math.floor((v + self.range_v) * self._inv_lsb + 0.5)  # NaN raises here
+        # int() truncates toward zero, which equals floor() for every code kept: negative
+        # values clip to code 0 either way. NaN and inf raise here.
+        code = int((v + self.range_v) * self._inv_lsb + 0.5)
         if code < 0:
             code = 0
         elif code > self._top:
