@@ -15,7 +15,7 @@ import numpy as np
 
 from benchmarks.common import Report, median_s
 from circuit.netlist import BOARD
-from circuit.reduced import ReducedBoard
+from circuit.reduced import ReducedBoard, _rk4_zoh
 from hil import experiment
 from hil.config import from_dict
 from hil.controllers import make_controller
@@ -44,12 +44,12 @@ def _law_steps(law: ControlLaw, n: int) -> None:
 
 def bare_script(n: int) -> np.ndarray:
     """The same closed loop with nothing around it: STSMC, observer, reduced board
-    (typical parts), 16-bit ADC/DAC, noise, one-period DAC delay, rows to a list."""
+    (typical parts, the same compiled RK4), 16-bit ADC/DAC, noise, one-period DAC
+    delay, rows to a list."""
     og, cg = preset_gains("paper-exp", "stsmc")
     plant = ReducedBoard(BOARD, "typical")
     g, d, a, b, c, e, kk = plant.coef
     h = 1.0 / RATE_HZ
-    hh = 0.5 * h
     k1h, k2h, k3h = og.k1, og.k2, og.k3
     k1, k2, k3 = cg.k1, cg.k2, cg.k3
     eps = 0.1
@@ -78,20 +78,8 @@ def bare_script(n: int) -> np.ndarray:
         o3 += h * k3h * ((eh1 > 0) - (eh1 < 0))
         ud = floor((u + 10.0) / lsb + 0.5) * lsb - 10.0
         rows.append((t, yd, yd1, y, u, ud, 0.0, o1, o2, o3, v, s, x1, x2, 0.0, 0.0))
-        f0 = a + kk * u_prev  # the DAC value written last period is on the board now
-        p1 = g * x2 + d
-        q1 = f0 + b * x1 + (c - e * x1 * x1) * x2
-        y1, y2 = x1 + hh * p1, x2 + hh * q1
-        p2 = g * y2 + d
-        q2 = f0 + b * y1 + (c - e * y1 * y1) * y2
-        y1, y2 = x1 + hh * p2, x2 + hh * q2
-        p3 = g * y2 + d
-        q3 = f0 + b * y1 + (c - e * y1 * y1) * y2
-        y1, y2 = x1 + h * p3, x2 + h * q3
-        p4 = g * y2 + d
-        q4 = f0 + b * y1 + (c - e * y1 * y1) * y2
-        x1 += h / 6.0 * (p1 + 2.0 * p2 + 2.0 * p3 + p4)
-        x2 += h / 6.0 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
+        # The DAC value written last period is on the board now; the same compiled RK4.
+        x1, x2 = _rk4_zoh(x1, x2, u_prev, h, g, d, a, b, c, e, kk)
         u_prev = ud
     return np.array(rows).reshape(-1, N_COLS)
 
