@@ -89,6 +89,17 @@ def make_device(cfg: RunConfig) -> Device:
         raise ConfigError(str(exc)) from None
 
 
+def choose_pacer(cfg: RunConfig, dev: Device):
+    """(paced, pacer): the device's clock if it has one; else the wall clock for
+    hardware or --realtime; else virtual time (lockstep)."""
+    paced = cfg.realtime or not dev.info.virtual_time
+    if dev.info.paces_loop:
+        return paced, DevicePacer(dev)
+    if paced:
+        return paced, WallClockPacer(cfg.period_s, cfg.pacing.spin_us * 1e-6)
+    return paced, LockstepPacer()
+
+
 @dataclass
 class RunResult:
     run_dir: Path
@@ -159,13 +170,7 @@ def run(
     run_dir = make_run_dir(cfg.out_dir, cfg.name or f"{cfg.controller}-{cfg.device}") \
         if write else None
 
-    paced = cfg.realtime or not dev.info.virtual_time
-    if dev.info.paces_loop:
-        pacer = DevicePacer(dev)
-    elif paced:
-        pacer = WallClockPacer(cfg.period_s, cfg.pacing.spin_us * 1e-6)
-    else:
-        pacer = LockstepPacer()
+    paced, pacer = choose_pacer(cfg, dev)
     block_rows = max(1, round(cfg.rate_hz * (0.01 if paced else 1.0)))
     mem = MemorySink()
     stop = stop or StopFlag()
