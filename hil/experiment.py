@@ -174,7 +174,8 @@ def run(
     block_rows = max(1, round(cfg.rate_hz * (0.01 if paced else 1.0)))
     mem = MemorySink()
     stop = stop or StopFlag()
-    bar = _Progress(cfg.n_samples, progress and cfg.duration_s >= 5.0)
+    # A progress line only where someone watches it (a terminal) and a run is long.
+    bar = _Progress(cfg.n_samples, progress and cfg.duration_s >= 5.0 and sys.stderr.isatty())
 
     from hil import service as service_mod
 
