@@ -137,7 +137,7 @@ class _Progress:
         if enabled:
             from tqdm import tqdm
 
-            self.bar = tqdm(total=n, unit="sa", unit_scale=True, mininterval=0.5,
+            self.bar = tqdm(total=n, unit="sa", unit_scale=True, mininterval=0.5, delay=1.0,
                             leave=False, file=sys.stderr, desc="run")
         self._last = 0
 
