@@ -51,6 +51,19 @@ def make_run_dir(out_dir: str | Path, name: str) -> Path:
     return run
 
 
+def check_writable_file(path: str | Path) -> Path:
+    """A file we are about to create: its folder must exist and be writable."""
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise HilError(f"cannot write {p}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise HilError(f"cannot write {p}: folder {parent} is not writable")
+    if p.is_dir():
+        raise HilError(f"cannot write {p}: it is a folder")
+    return p
+
+
 def _table(block: np.ndarray) -> pa.Table:
     cols = np.ascontiguousarray(block.T)  # one contiguous copy; pa.array then wraps each row
     return pa.Table.from_arrays([pa.array(cols[i]) for i in range(N_COLS)], schema=SCHEMA)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hil.errors import HilError
 from hil.samples import COL
 
 # entity -> (series names, source columns or derived names)
@@ -295,6 +296,10 @@ def add_arguments(p: argparse.ArgumentParser, *, dashboard: bool = False) -> Non
 def run_from_args(a: argparse.Namespace, *, keep_serving: bool = False) -> int:
     from hil import curve
 
+    if a.save:
+        from hil.recording import check_writable_file
+
+        check_writable_file(a.save)
     opts = curve.client_options(a.curve_dir) if a.curve_dir else None
     out = bridge(a.connect, save=a.save, viewer=a.viewer, grpc_port=a.grpc_port,
                  web_port=a.web_port, memory_limit=a.memory_limit, window_s=a.window_s,
@@ -307,9 +312,14 @@ def run_from_args(a: argparse.Namespace, *, keep_serving: bool = False) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The bridge as a consumer process of `hil run`: failures are one line, exit 2."""
     p = argparse.ArgumentParser(prog="hil bridge")
     add_arguments(p)
-    return run_from_args(p.parse_args(argv))
+    try:
+        return run_from_args(p.parse_args(argv))
+    except (HilError, OSError, RuntimeError) as exc:
+        print(f"hil bridge: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -41,7 +41,9 @@ def _to_service(a: argparse.Namespace) -> dict:
         req["rerun"] = True
         req["rerun_viewer"] = "web" if a.rerun_web else "auto"
     if a.rerun_save:
-        req["rerun_save"] = a.rerun_save
+        from hil.recording import check_writable_file
+
+        req["rerun_save"] = str(check_writable_file(a.rerun_save))
     if a.rerun_port is not None:
         req["rerun_grpc_port"] = a.rerun_port
     if a.rerun_memory_limit:
