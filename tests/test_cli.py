@@ -27,6 +27,8 @@ BAD = [
     (["run", "--reference", "square:amplitude_v=1"], "unknown kind"),
     (["run", "--gain-set", "7"], "gain_set must be"),
     (["run", "--config", "missing.toml"], "not found"),
+    (["run", "--rerun-save", "/nonexistent-folder/x.rrd"], "does not exist"),
+    (["run", "--device", "serial"], "needs a port"),
 ]
 
 
