@@ -11,7 +11,6 @@ import json
 import sys
 
 import msgpack
-import zmq
 
 from hil.errors import ConfigError, HilError
 
@@ -25,6 +24,8 @@ class NoAnswerError(HilError):
 def request(endpoint: str, msg: dict | bytes, *, timeout_s: float = 5.0,
             curve: dict | None = None) -> dict:
     """Send one request (a dict, or raw bytes for testing malformed input); the reply."""
+    import zmq  # here, not at import: every `hil` command imports this module
+
     ctx = zmq.Context.instance()
     s = ctx.socket(zmq.REQ)
     s.setsockopt(zmq.LINGER, 0)
