@@ -11,16 +11,14 @@ changing exactly at the delayed instant.
 from __future__ import annotations
 
 from collections import deque
-
-import numpy as np
+from collections.abc import Callable
 
 from circuit.catalog import make_board_model
 from circuit.model import BoardModel
 from circuit.netlist import BOARD
 from drivers.base import DeviceBase, DeviceInfo
 from sim_backend.converters import Converter
-
-_NOISE_BLOCK = 4096
+from sim_backend.noise import gaussian_noise
 
 
 class SimDevice(DeviceBase):
@@ -46,9 +44,7 @@ class SimDevice(DeviceBase):
         self._m = int(io_delay_periods)  # whole periods of delay
         self._frac = io_delay_periods - self._m  # and the fraction of one
         self._hist: deque[float] = deque()
-        self._noise: list[float] = []
-        self._noise_i = 0
-        self._rng = np.random.default_rng(seed)
+        self._noise: Callable[[], float] | None = None
         # Bound methods, looked up once: these run every period.
         self._advance, self._adc, self._dac = model.advance, adc.convert, dac.convert
 
@@ -59,8 +55,7 @@ class SimDevice(DeviceBase):
         self.model.reset(*self.x0_v)
         self._k = 0
         self._reset_dac()
-        self._rng = np.random.default_rng(self.seed)
-        self._noise, self._noise_i = [], 0
+        self._noise = gaussian_noise(self.noise_std_v, self.seed)
         self.started = True
 
     def _reset_dac(self) -> None:
@@ -78,12 +73,8 @@ class SimDevice(DeviceBase):
                 self._advance(hist[-1 - m], h)
         self._k += 1
         y = self.model.x1_v
-        if self.noise_std_v:
-            if self._noise_i == len(self._noise):
-                self._noise = (self.noise_std_v * self._rng.standard_normal(_NOISE_BLOCK)).tolist()
-                self._noise_i = 0
-            y += self._noise[self._noise_i]
-            self._noise_i += 1
+        if self._noise is not None:
+            y += self._noise()
         return self._adc(y)
 
     def write_u_v(self, u_v: float) -> float:

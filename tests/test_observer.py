@@ -63,8 +63,8 @@ def test_euler_velocity_bias_is_first_order_and_taylor_removes_it(errors, contro
     e_ta4, e_ta8 = (errors[(controller, "taylor", r)][1] for r in (4000.0, 8000.0))
     h = 1 / 4000.0
     assert 0.5 * (h / 2 * 9.0) < e_eu4 < 2.0 * (h / 2 * 9.0)
-    assert 1.7 < e_eu4 / e_eu8 < 2.3
-    assert 3.2 < e_ta4 / e_ta8 < 4.8
+    assert e_eu4 / e_eu8 == pytest.approx(2.0, abs=0.3)
+    assert e_ta4 / e_ta8 == pytest.approx(4.0, abs=0.8)
     assert e_ta4 * 100 < e_eu4
 
 
@@ -92,4 +92,4 @@ def test_disturbance_estimate_is_first_order_in_h_without_noise(controller):
         w = window(run_table(cfg, dev), 5.0)
         out.append(np.abs(col(w, "x3_hat_v_per_s2") - col(w, "w_v")).max())
     assert out[0] < 15 * 12 / 4000.0
-    assert 1.6 < out[0] / out[1] < 2.4
+    assert out[0] / out[1] == pytest.approx(2.0, abs=0.4)

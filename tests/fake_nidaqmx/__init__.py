@@ -35,16 +35,15 @@ from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any
 
-import numpy as np
 from nidaqmx import constants, errors
 from nidaqmx.error_codes import DAQmxErrors
 
 from circuit.catalog import make_board_model
 from drivers.nidaq_shim import DaqmxShim
 from sim_backend.converters import Converter
+from sim_backend.noise import gaussian_noise
 
 HW = constants.AcquisitionType.HW_TIMED_SINGLE_POINT
-_NOISE_BLOCK = 4096
 
 
 def daq_error(code: int, *, kind: type = errors.DaqError, where: str = "") -> errors.DaqError:
@@ -113,9 +112,7 @@ class FakeBench:
         self.board.reset(*x0_v)
         self.adc, self.dac = Converter(10.0, 16), Converter(10.0, 16)
         self.noise_std_v = noise_std_v
-        self._rng = np.random.default_rng(seed)
-        self._noise: list[float] = []
-        self._noise_i = 0
+        self._noise = gaussian_noise(noise_std_v, seed)  # the sim device's stream
         self.late_at = set(late_at)
         self.driver_installed = driver_installed
         self.log_periodic = log_periodic
@@ -189,12 +186,8 @@ class FakeBench:
 
     def _sample(self) -> float:
         y = self.board.x1_v
-        if self.noise_std_v:
-            if self._noise_i == len(self._noise):
-                self._noise = (self.noise_std_v * self._rng.standard_normal(_NOISE_BLOCK)).tolist()
-                self._noise_i = 0
-            y += self._noise[self._noise_i]
-            self._noise_i += 1
+        if self._noise is not None:
+            y += self._noise()
         return self.adc.convert(y)
 
     def _ai_task(self) -> FakeTask | None:
