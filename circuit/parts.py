@@ -84,8 +84,6 @@ PART_SETS: dict[str, PartSet] = {
     ),
 }
 
-NONIDEAL_LEVELS = tuple(PART_SETS)
-
 
 def part_set(name: str) -> PartSet:
     if name not in PART_SETS:

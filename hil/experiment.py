@@ -28,7 +28,7 @@ from hil.metrics import table_v, timing_stats
 from hil.observer import HosmObserver
 from hil.pacing import DevicePacer, LockstepPacer, WallClockPacer, realtime_context
 from hil.recording import make_run_dir, write_json, write_samples
-from hil.reference import Signal, build_signal
+from hil.reference import Signal, build_signal, sample
 from hil.samples import COL, MemorySink
 
 
@@ -58,9 +58,8 @@ def check_reference(cfg: RunConfig, ref: Signal, dist: Signal,
     feedforward input y_d'' + y_d - eps (1 - y_d^2) y_d' (+ w) outside the DAC range."""
     n = int(min(max(cfg.duration_s * 500.0, 2000), 100_000))
     t = np.linspace(0.0, cfg.duration_s, n)
-    r = np.array([ref(float(x)) for x in t])
-    w = np.array([dist(float(x))[0] for x in t])
-    yd, yd1, yd2 = r[:, 0], r[:, 1], r[:, 2]
+    yd, yd1, yd2 = sample(ref, t).T
+    w = sample(dist, t)[:, 0]
     lo, hi = y_range_v
     if yd.max() > hi or yd.min() < lo:
         raise ConfigError(f"reference leaves the ADC range [{lo:g}, {hi:g}] V "

@@ -14,7 +14,7 @@ import ctypes.util
 import gc
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 
 class LockstepPacer:
@@ -91,7 +91,6 @@ class RealtimeReport:
     sched_fifo: str = "not requested"
     mlockall: str = "not requested"
     cpu_affinity: str = "not requested"
-    notes: list[str] = field(default_factory=list)
 
 
 @contextlib.contextmanager

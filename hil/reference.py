@@ -7,7 +7,7 @@ reference is a closed-form signal; numerical differentiation would inject noise.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -78,14 +78,6 @@ class Zero:
 Signal = Sine | SumOfSines | SmoothStep | Zero
 
 KINDS = ("sine", "sines", "step", "zero")
-
-
-@dataclass(frozen=True)
-class SignalSpec:
-    """The TOML/CLI form of a signal: a kind and its parameters."""
-
-    kind: str = "sine"
-    params: dict = field(default_factory=dict)
 
 
 def build_signal(kind: str, params: dict) -> Signal:
