@@ -66,7 +66,11 @@ def _fake_alone_us() -> list[float]:
     write(0.0)
     ao.start()
     ai.start()
-    wait = shim.make_waiter(ai._handle, 1.0)
+    return _period_times_us(shim.make_waiter(ai._handle, 1.0), read, write)
+
+
+def _period_times_us(wait, read, write) -> list[float]:
+    """N periods of wait + read + write, each timed (us)."""
     perf = time.perf_counter
     out = []
     for k in range(N):
@@ -152,14 +156,6 @@ def _nidaqmx_python_cost_us() -> float | None:
             stream, auto_start=False).write_one_sample
         wait = DaqmxShim(lib_importer.windll, interp.check_for_error).make_waiter(
             task._handle, 1.0)
-        perf = time.perf_counter
-        out = []
-        for _ in range(N):
-            t0 = perf()
-            wait()
-            read(1.0)
-            write(0.1, 1.0)
-            out.append((perf() - t0) * 1e6)
-        return statistics.median(out)
+        return statistics.median(_period_times_us(wait, read, write))
     finally:
         lib_importer._windll, lib_importer._cdll, lib_importer._encoding = saved
